@@ -1,0 +1,105 @@
+"""Road users of a log: who they are, where they drive, and how they are placed in a layout."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from flowr2a.world.config import TrafficConfig
+from flowr2a.world.geometry import Path
+from flowr2a.world.map_builder import MapLayout
+from flowr2a.world.road_map import MapLayer
+from flowr2a.world.scene import ObjectType
+
+SIZES = {  # length, width, height ranges
+    ObjectType.VEHICLE: ((4.2, 5.2), (1.8, 2.1), (1.5, 1.9)),
+    ObjectType.BICYCLE: ((1.7, 1.9), (0.6, 0.8), (1.5, 1.8)),
+    ObjectType.PEDESTRIAN: ((0.5, 0.8), (0.5, 0.8), (1.6, 1.9)),
+    ObjectType.TRAFFIC_CONE: ((0.35, 0.45), (0.35, 0.45), (0.6, 0.8)),
+    ObjectType.BARRIER: ((1.8, 3.0), (0.4, 0.6), (0.8, 1.1)),
+    ObjectType.GENERIC_OBJECT: ((0.5, 1.2), (0.5, 1.0), (0.3, 0.8)),
+}
+
+
+@dataclass
+class Driver:
+    """Longitudinal behaviour of a path-following agent (IDM)."""
+
+    desired_speed: float
+    headway: float
+    max_accel: float
+    comfort_decel: float
+    min_gap: float
+    max_decel: float
+    ignores_lights: bool = False
+    brake_time: float | None = None  # log time of a sudden slow-down (the future is not in the history)
+    brake_speed: float = 0.0
+
+
+@dataclass
+class Agent:
+    track_id: str
+    type: ObjectType
+    size: np.ndarray  # (3,) length, width, height
+    # Path agents (vehicles, bicycles, the ego) drive `path` at lateral offset `lateral`; the reference point
+    # on the path is the box centre, or the rear axle for the ego (`front` = reference -> front bumper).
+    path: Path | None = None
+    s: float = 0.0
+    speed: float = 0.0
+    lateral: float = 0.0
+    front: float = 0.0
+    heading_offset: float = 0.0  # heading relative to the path (the ego while it moves sideways)
+    accel: float = 0.0
+    driver: Driver | None = None
+    stop_lines: list[tuple[float, int]] = field(default_factory=list)  # (arclength, light group)
+    # Walkers: straight line from `start` to `end` at `walk_speed`, leaving at `walk_time`.
+    start: np.ndarray | None = None
+    end: np.ndarray | None = None
+    walk_speed: float = 0.0
+    walk_time: float = 0.0
+    # Static objects and parked vehicles.
+    pose: np.ndarray | None = None
+
+    @property
+    def kind(self) -> str:
+        if self.path is not None:
+            return "path"
+        return "walker" if self.start is not None else "static"
+
+
+def lane_path(layout: MapLayout, lane_ids: list[str]) -> tuple[Path, list[tuple[float, int]]]:
+    """Chain lane centerlines into one path; stop lines sit where a signalised connector begins."""
+    points, stops, length = [], [], 0.0
+    for lane_id in lane_ids:
+        lane = layout.lanes[lane_id]
+        if lane.layer == MapLayer.LANE_CONNECTOR and lane.light_group is not None:
+            stops.append((length, lane.light_group))
+        chunk = lane.centerline if not points else lane.centerline[1:]
+        if points:
+            length += float(np.linalg.norm(chunk[0] - points[-1][-1]))
+        length += float(np.linalg.norm(np.diff(chunk, axis=0), axis=1).sum())
+        points.append(chunk)
+    return Path(np.concatenate(points)), stops
+
+
+def random_lane_chain(layout: MapLayout, start_lane: str, rng: np.random.Generator) -> list[str]:
+    chain = [start_lane]
+    while layout.lanes[chain[-1]].successors and len(chain) < 4:
+        chain.append(str(rng.choice(layout.lanes[chain[-1]].successors)))
+    return chain
+
+
+def sample_size(kind: ObjectType, rng: np.random.Generator) -> np.ndarray:
+    return np.array([rng.uniform(*r) for r in SIZES[kind]])
+
+
+def sample_driver(cfg: TrafficConfig, limit: float, rng: np.random.Generator) -> Driver:
+    return Driver(
+        desired_speed=limit * rng.uniform(*cfg.vehicle_speed_factor),
+        headway=rng.uniform(*cfg.idm_headway),
+        max_accel=cfg.idm_max_accel,
+        comfort_decel=cfg.idm_comfort_decel,
+        min_gap=cfg.idm_min_gap,
+        max_decel=cfg.idm_max_decel,
+    )

@@ -1,0 +1,159 @@
+"""Populate a layout with the ego and every other road user of a log."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from flowr2a.world.agents import Agent, lane_path, random_lane_chain, sample_driver, sample_size
+from flowr2a.world.config import WorldConfig
+from flowr2a.world.expert import EgoBehaviour, sample_expert
+from flowr2a.world.map_builder import MapLayout
+from flowr2a.world.road_map import MapLayer
+from flowr2a.world.scene import ObjectType
+
+EGO_SIZE = np.array([5.176, 2.297, 1.777])
+EGO_FRONT = 4.049  # rear axle -> front bumper (Pacifica)
+
+
+def ego_route(layout: MapLayout, rng: np.random.Generator) -> tuple[list[str], list[str]]:
+    """(route roadblocks, the ego's lane chain along them)."""
+    roadblocks, ego_block = layout.route_options[int(rng.integers(len(layout.route_options)))]
+    if len(roadblocks) == 1:
+        return roadblocks, [str(rng.choice(layout.roadblocks[ego_block]))]
+    connectors = layout.roadblocks[roadblocks[1]]
+    connector = str(rng.choice(connectors))
+    inbound = next(lid for lid in layout.roadblocks[ego_block] if connector in layout.lanes[lid].successors)
+    return roadblocks, [inbound, connector, layout.lanes[connector].successors[0]]
+
+
+def make_ego(layout: MapLayout, chain: list[str], cfg: WorldConfig, rng: np.random.Generator):
+    path, stops = lane_path(layout, chain)
+    first = layout.lanes[chain[0]]
+    driver, deviations = sample_expert(cfg.expert, first.speed_limit, rng)
+    if len(chain) > 1:  # start before the junction so that the frames see the approach or the turn
+        entry = stops[0][0] if stops else first.centerline.shape[0] - 1.0
+        start_s = max(5.0, entry - rng.uniform(15.0, 95.0))
+    else:
+        start_s = rng.uniform(60.0, 110.0)
+    ego = Agent("ego", ObjectType.VEHICLE, EGO_SIZE.copy(), path=path, s=start_s,
+                speed=driver.desired_speed * rng.uniform(0.4, 1.0), front=EGO_FRONT, driver=driver, stop_lines=stops)
+    lanes = layout.roadblocks[first.roadblock]
+    own = lanes.index(chain[0])
+    offsets = [(own - j) * first.width for j in range(len(lanes))] if len(chain) == 1 else [0.0]
+    behaviour = EgoBehaviour(
+        lane_offsets=offsets,
+        trigger_distance=cfg.expert.lane_change_trigger,
+        change_duration=rng.uniform(*cfg.expert.lane_change_duration),
+        wander_amplitude=rng.uniform(*cfg.expert.wander_amplitude) if deviations["wanders"] else 0.0,
+        wander_phase=rng.uniform(0, 2 * np.pi),
+    )
+    return ego, behaviour, deviations
+
+
+def _free(position_s: float, taken: list[float], gap: float) -> bool:
+    return all(abs(position_s - t) > gap for t in taken)
+
+
+def populate(layout: MapLayout, ego: Agent, ego_chain: list[str], cfg: WorldConfig,
+             rng: np.random.Generator) -> list[Agent]:
+    """Every non-ego road user, placed without overlaps with the ego or each other."""
+    traffic = cfg.traffic
+    agents: list[Agent] = []
+    counter = {"n": 0}
+
+    def new_id(prefix: str) -> str:
+        counter["n"] += 1
+        return f"{prefix}_{counter['n']:03d}"
+
+    taken: dict[str, list[float]] = {lid: [] for lid in layout.lanes}
+    # Keep the ego's neighbourhood on its first lane clear.
+    ego_lane = ego_chain[0]
+    taken[ego_lane].append(ego.s)
+
+    if rng.random() < traffic.lead_vehicle_probability:
+        lead_s = ego.s + rng.uniform(10.0, 45.0)
+        if lead_s < layout.lanes[ego_lane].centerline.shape[0] - 5:
+            driver = sample_driver(traffic, layout.lanes[ego_lane].speed_limit, rng)
+            if rng.random() < traffic.lead_brake_probability:
+                driver.brake_time = rng.uniform(2.0, 9.0)
+                driver.brake_speed = driver.desired_speed * rng.uniform(0.0, 0.4)
+            path, stops = lane_path(layout, ego_chain)
+            agents.append(Agent(new_id("veh"), ObjectType.VEHICLE, sample_size(ObjectType.VEHICLE, rng), path=path,
+                                s=lead_s, speed=min(ego.speed, driver.desired_speed), driver=driver, stop_lines=stops))
+            agents[-1].front = 0.5 * agents[-1].size[0]
+            taken[ego_lane].append(lead_s)
+
+    lanes = [lane for lane in layout.lanes.values() if lane.layer == MapLayer.LANE]
+    for lane in lanes:
+        length = lane.centerline.shape[0] - 1.0
+        count = rng.poisson(rng.uniform(*traffic.vehicles_per_100m) * length / 100.0)
+        for _ in range(count):
+            s = rng.uniform(0.0, length - 5.0)
+            if not _free(s, taken[lane.id], 14.0):
+                continue
+            taken[lane.id].append(s)
+            chain = random_lane_chain(layout, lane.id, rng)
+            path, stops = lane_path(layout, chain)
+            driver = sample_driver(traffic, lane.speed_limit, rng)
+            size = sample_size(ObjectType.VEHICLE, rng)
+            agents.append(Agent(new_id("veh"), ObjectType.VEHICLE, size, path=path, s=s,
+                                speed=driver.desired_speed * rng.uniform(0.5, 1.0), front=0.5 * size[0],
+                                driver=driver, stop_lines=stops))
+
+    rightmost = [layout.lanes[ids[-1]] for rb, ids in layout.roadblocks.items() if not rb.startswith("conn")]
+    for _ in range(int(rng.integers(traffic.parked_vehicles[0], traffic.parked_vehicles[1] + 1))):
+        lane = rightmost[int(rng.integers(len(rightmost)))]
+        length = lane.centerline.shape[0] - 1.0
+        s = rng.uniform(10.0, length - 10.0)
+        if not _free(s, taken[lane.id], 10.0):
+            continue
+        taken[lane.id].append(s)
+        size = sample_size(ObjectType.VEHICLE, rng)
+        path = lane_path(layout, [lane.id])[0]
+        offset = -(0.5 * lane.width - 0.5 * size[1] + rng.uniform(0.2, 0.6))  # mostly on the kerb side
+        agents.append(Agent(new_id("parked"), ObjectType.VEHICLE, size, pose=path.pose_at(np.asarray(s), offset)))
+
+    if rng.random() < traffic.static_obstacle_probability:
+        lane = layout.lanes[ego_lane] if rng.random() < 0.5 else lanes[int(rng.integers(len(lanes)))]
+        length = lane.centerline.shape[0] - 1.0
+        s = min(length - 5.0, (ego.s if lane.id == ego_lane else 0.0) + rng.uniform(20.0, 70.0))
+        if _free(s, taken[lane.id], 8.0):
+            taken[lane.id].append(s)
+            path = lane_path(layout, [lane.id])[0]
+            kind = ObjectType(rng.choice([ObjectType.TRAFFIC_CONE, ObjectType.BARRIER, ObjectType.GENERIC_OBJECT]))
+            count = 4 if kind == ObjectType.TRAFFIC_CONE else 1
+            lateral = rng.uniform(-0.8, 0.8)
+            for k in range(count):
+                pose = path.pose_at(np.asarray(s + 1.5 * k), lateral - 0.4 * k * np.sign(lateral + 1e-9))
+                if kind == ObjectType.BARRIER:
+                    pose[2] += np.pi / 2  # across the lane
+                agents.append(Agent(new_id("static"), kind, sample_size(kind, rng), pose=pose))
+
+    for _ in range(int(rng.integers(traffic.pedestrians[0], traffic.pedestrians[1] + 1))):
+        crossing = layout.crossings[int(rng.integers(len(layout.crossings)))]
+        start, end = (crossing.start, crossing.end) if rng.random() < 0.5 else (crossing.end, crossing.start)
+        jitter = rng.normal(0.0, 0.7, 2)
+        agents.append(Agent(new_id("ped"), ObjectType.PEDESTRIAN, sample_size(ObjectType.PEDESTRIAN, rng),
+                            start=start + jitter, end=end + jitter, walk_speed=rng.uniform(1.0, 1.6),
+                            walk_time=rng.uniform(-4.0, 10.0)))
+    if rng.random() < traffic.jaywalker_probability:  # someone stepping out in front of the ego
+        ahead = ego.path.pose_at(np.asarray(ego.s + rng.uniform(25.0, 60.0)))
+        normal = np.array([-np.sin(ahead[2]), np.cos(ahead[2])])
+        side = rng.choice([-1.0, 1.0])
+        agents.append(Agent(new_id("ped"), ObjectType.PEDESTRIAN, sample_size(ObjectType.PEDESTRIAN, rng),
+                            start=ahead[:2] + side * 7.0 * normal, end=ahead[:2] - side * 7.0 * normal,
+                            walk_speed=rng.uniform(1.2, 2.0), walk_time=rng.uniform(1.0, 7.0)))
+
+    if rng.random() < traffic.bicycle_probability:
+        lane = rightmost[int(rng.integers(len(rightmost)))]
+        length = lane.centerline.shape[0] - 1.0
+        s = rng.uniform(0.0, length - 20.0)
+        if _free(s, taken[lane.id], 12.0):
+            chain = random_lane_chain(layout, lane.id, rng)
+            path, stops = lane_path(layout, chain)
+            driver = sample_driver(traffic, rng.uniform(3.0, 6.0), rng)
+            size = sample_size(ObjectType.BICYCLE, rng)
+            agents.append(Agent(new_id("bike"), ObjectType.BICYCLE, size, path=path, s=s, speed=driver.desired_speed,
+                                lateral=-(0.5 * lane.width - 0.7), front=0.5 * size[0], driver=driver,
+                                stop_lines=stops))
+    return agents
