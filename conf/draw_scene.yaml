@@ -1,0 +1,13 @@
+# python draw_scene.py [seed=..] [split=..] [log_index=..] [frame=..] [metric=..] [num_trajectories=..] ...
+defaults:
+  - world: default
+  - _self_
+
+seed: 0
+split: train
+log_index: 0
+frame: 0  # frame of the log, 0 .. world.log.frames_per_log - 1 (0.5 s apart)
+metric: epdms  # any ScoreResult scalar field (flowr2a.sim.result.SCALAR_METRICS)
+num_trajectories: 60  # motion primitives scored and drawn (the reference scorer is slow)
+extent: 60  # m around the ego
+out: outputs/scene.png  # overwritten if it exists; relative to the directory the script is run from

@@ -1,0 +1,131 @@
+"""A PDM-Closed-style reference planner: its plan normalises ego progress (navsim_scoring.md §5).
+
+Three paths (the route centerline and parallel offsets) x five IDM target speeds give 15 proposals. Each
+is simulated and scored by our scorer against a constant-velocity forecast of the t0 objects and the t0
+lights (what PDM-Closed can know), and the best v2 score without EC wins.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from flowr2a.world.geometry import Path, offset_polyline
+from flowr2a.world.road_map import LANE_LAYERS
+from flowr2a.world.scene import Scene
+
+
+@dataclass(frozen=True)
+class ReferencePlannerConfig:
+    lateral_offsets: tuple[float, ...] = (0.0, -1.0, 1.0)
+    speed_fractions: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
+    fallback_speed_limit: float = 15.0
+    min_gap: float = 1.0
+    headway: float = 1.5
+    max_accel: float = 1.5
+    max_decel: float = 3.0
+    exponent: float = 10.0
+    lead_refresh_steps: int = 2
+    horizon_steps: int = 40
+    dt: float = 0.1
+    ego_front: float = 4.049
+    ego_half_width: float = 1.1485
+
+
+def forecast_scene(scene: Scene) -> Scene:
+    """Objects move at their t0 velocity along x, y; lights hold their t0 state (PDM-Closed's world)."""
+    steps = scene.num_steps
+    times = scene.object_states.shape[0]
+    t = np.arange(times)[:, None] * 0.1
+    start = scene.object_states[0]
+    states = np.repeat(start[None], steps, axis=0)
+    states[:, :, 0] = start[:, 0] + start[:, 3] * t
+    states[:, :, 1] = start[:, 1] + start[:, 4] * t
+    valid = np.repeat(scene.object_valid[:1], steps, axis=0)
+    red = np.repeat(scene.red_lights[:1], steps, axis=0)
+    return dataclasses.replace(scene, object_states=states, object_valid=valid, red_lights=red)
+
+
+def _speed_limit(scene: Scene, cfg: ReferencePlannerConfig) -> float:
+    road = scene.road_map
+    lanes = road.indices(*LANE_LAYERS, on_route=True)
+    limits = road.speed_limits[lanes]
+    limits = limits[limits > 0]
+    return float(limits.max()) if len(limits) else cfg.fallback_speed_limit
+
+
+def _red_light_stops(scene: Scene, path: Path) -> list[float]:
+    """Arclengths where the path enters an on-route connector that is red at t0."""
+    import shapely
+
+    stops = []
+    road = scene.road_map
+    for m in np.flatnonzero(scene.red_lights[0] & road.polygon_on_route):
+        inside = shapely.contains_xy(shapely.Polygon(road.polygon(m)), path.points[:, 0], path.points[:, 1])
+        if inside.any():
+            stops.append(float(path.s[int(np.argmax(inside))]))
+    return stops
+
+
+def idm_rollout(scene: Scene, path: Path, target_speed: float, cfg: ReferencePlannerConfig) -> np.ndarray:
+    """(T, 3) global poses of an IDM ride along `path` from the ego's projection on it."""
+    s, _ = path.project(scene.ego_state[None, :2])
+    s, v = float(s[0]), float(scene.ego_state[3])
+    forecast = scene.object_states[0]
+    sizes = scene.object_sizes
+    stops = _red_light_stops(scene, path)
+    lead_gap, lead_speed = np.inf, 0.0
+    poses = []
+    for step in range(cfg.horizon_steps):
+        if step % cfg.lead_refresh_steps == 0:
+            time = step * cfg.dt
+            xy = forecast[:, :2] + time * forecast[:, 3:5]
+            lead_gap, lead_speed = np.inf, 0.0
+            if len(xy):
+                s_obj, d_obj = path.project(xy)
+                corridor = cfg.ego_half_width + 0.5 * sizes[:, 1]
+                ahead = (s_obj > s) & (np.abs(d_obj) < corridor)
+                gaps = s_obj - s - cfg.ego_front - 0.5 * sizes[:, 0]
+                if ahead.any():
+                    k = np.flatnonzero(ahead)[np.argmin(gaps[ahead])]
+                    heading = path.pose_at(np.asarray(s_obj[k]))[2]
+                    lead_gap = gaps[k]
+                    lead_speed = max(0.0, forecast[k, 3] * np.cos(heading) + forecast[k, 4] * np.sin(heading))
+            for stop in stops:
+                gap = stop - s - cfg.ego_front
+                if -0.5 < gap < lead_gap:
+                    lead_gap, lead_speed = max(gap, 0.0), 0.0
+        desired = cfg.min_gap + v * cfg.headway + v * (v - lead_speed) / (2 * np.sqrt(cfg.max_accel * cfg.max_decel))
+        interaction = (max(desired, cfg.min_gap) / max(lead_gap, cfg.min_gap)) ** 2 if np.isfinite(lead_gap) else 0.0
+        accel = cfg.max_accel * (1 - (v / max(target_speed, 0.1)) ** cfg.exponent - interaction)
+        accel = float(np.clip(accel, -cfg.max_decel, cfg.max_accel))
+        v = max(0.0, v + accel * cfg.dt)
+        s += v * cfg.dt
+        poses.append(path.pose_at(np.asarray(s)))
+    return np.array(poses)
+
+
+def plan_reference(scene: Scene, cfg: ReferencePlannerConfig | None = None) -> np.ndarray:
+    """(40, 3) ego-frame reference plan."""
+    from flowr2a.sim.config import ScorerConfig
+    from flowr2a.sim.scorer import score
+
+    cfg = cfg or ReferencePlannerConfig()
+    limit = _speed_limit(scene, cfg)
+    proposals = []
+    for offset in cfg.lateral_offsets:
+        path = Path(offset_polyline(scene.road_map.route_centerline, offset))
+        for fraction in cfg.speed_fractions:
+            proposals.append(idm_rollout(scene, path, fraction * limit, cfg))
+    global_poses = np.array(proposals)  # (15, 40, 3)
+    heading = np.angle(np.exp(1j * (global_poses[..., 2] - scene.ego_state[2])))
+    ego = np.concatenate([scene.to_ego_frame(global_poses[..., :2]), heading[..., None]], axis=-1)
+    # PDM-Closed scores its proposals together (one EP normaliser), with no history and no human filter.
+    internal = ScorerConfig(ep_normalisation="batch", human_filter=False)
+    r = score(forecast_scene(scene), ego, internal)
+    w_ep, w_ttc, w_lk, w_hc, _ = internal.epdms_weights
+    without_history = r.nc * r.dac * r.ddc * r.tlc * (w_ep * r.ep + w_ttc * r.ttc + w_lk * r.lk + w_hc) / (
+        w_ep + w_ttc + w_lk + w_hc)  # HC = 1: PDM-Closed scores without the logged history
+    return ego[int(np.argmax(without_history))]
