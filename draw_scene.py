@@ -32,10 +32,10 @@ log = logging.getLogger("draw_scene")
 # THE SCORER USED FOR THE PICTURE: the one place to switch to the batched scorer once it exists.
 # ====================================================================================================
 def score_for_picture(scene: Scene, trajectories: np.ndarray) -> ScoreResult:
-    """Score (P, 40, 3) ego-frame trajectories in `scene`."""
-    from flowr2a.sim.reference import score_reference  # slow per-trajectory oracle; keep P small
+    """Score (P, 40, 3) ego-frame trajectories in `scene` with the batched scorer."""
+    from flowr2a.sim.scorer import score
 
-    return score_reference(scene, trajectories)
+    return score(scene, trajectories)
 
 
 def validate_config(cfg: DictConfig) -> WorldConfig:

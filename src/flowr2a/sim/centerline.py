@@ -42,20 +42,79 @@ class Centerline:
         closest = a + u[..., None] * ab
         return np.linalg.norm(points[:, None] - closest, axis=-1), self.cumulative[segments] + u * self.length[segments]
 
+    def farther_than(self, points: np.ndarray, threshold: float) -> np.ndarray:
+        """(N, 2) -> (N,) distance to the polyline > threshold, exactly, without the full search.
+
+        The k nearest midpoints decide it: a candidate within the threshold proves "no"; a nearest midpoint
+        beyond threshold + L/2 proves "yes"; otherwise, if the k-th midpoint lies beyond threshold + L/2,
+        every segment that could be within the threshold is a candidate.
+        """
+        mid_dist, seg = self.tree.query(points, k=self.k)
+        seg, mid_dist = seg.reshape(len(points), -1), mid_dist.reshape(len(points), -1)
+        far = mid_dist[:, 0] > threshold + self.half_max
+        out = far.copy()
+        rest = np.flatnonzero(~far)
+        if len(rest):
+            dist, _ = self._to_segments(points[rest], seg[rest])
+            out[rest] = dist.min(1) > threshold
+            unsure = rest[(dist.min(1) > threshold) & (mid_dist[rest, -1] <= threshold + self.half_max)]
+            if len(unsure) and self.k < len(self.start):
+                out[unsure] = self.nearest(points[unsure])[0] > threshold
+        return out
+
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, 2) -> distance (N,) to the polyline and arclength (N,) of the nearest point on it."""
-        mid_dist, seg = self.tree.query(points, k=self.k)
-        seg = seg.reshape(len(points), -1)
-        mid_dist = mid_dist.reshape(len(points), -1)
-        dist, arc = self._to_segments(points, seg)
-        best = dist.argmin(1)
-        rows = np.arange(len(points))
-        out_d, out_s = dist[rows, best], arc[rows, best]
-        unsure = mid_dist[:, -1] <= out_d + self.half_max
-        if self.k < len(self.start) and unsure.any():
-            for chunk in np.array_split(np.flatnonzero(unsure), max(1, int(unsure.sum()) // 2000)):
-                all_seg = np.broadcast_to(np.arange(len(self.start)), (len(chunk), len(self.start)))
-                d, s = self._to_segments(points[chunk], all_seg)
-                j = d.argmin(1)
-                out_d[chunk], out_s[chunk] = d[np.arange(len(chunk)), j], s[np.arange(len(chunk)), j]
+        out_d, out_s = np.empty(len(points)), np.empty(len(points))
+        todo = np.arange(len(points))
+        for k in (self.k, 8 * self.k, len(self.start)):  # widen the candidate set only where it is unproven
+            k = min(k, len(self.start))
+            mid_dist, seg = self.tree.query(points[todo], k=k)
+            seg, mid_dist = seg.reshape(len(todo), -1), mid_dist.reshape(len(todo), -1)
+            dist, arc = self._to_segments(points[todo], seg)
+            best = dist.argmin(1)
+            rows = np.arange(len(todo))
+            out_d[todo], out_s[todo] = dist[rows, best], arc[rows, best]
+            proven = (mid_dist[:, -1] > dist[rows, best] + self.half_max) | (k == len(self.start))
+            todo = todo[~proven]
+            if not len(todo):
+                break
         return out_d, out_s
+
+
+class DeviationGrid:
+    """Exact "farther than `threshold` from the centerline" for many points, through a grid.
+
+    A cell whose centre lies more than threshold + half a diagonal away (or closer than threshold - half a
+    diagonal) decides every point in it; the thin band in between is resolved exactly by the centerline.
+    Only cells near the line get a distance at all: everything else is far by construction.
+    """
+
+    def __init__(self, centerline: Centerline, threshold: float, cell: float = 0.25, band: float = 2.0):
+        self.centerline, self.threshold, self.cell = centerline, threshold, cell
+        pts = centerline.points
+        self.origin = pts.min(0) - band - cell
+        self.shape = np.ceil((pts.max(0) + band + cell - self.origin) / cell).astype(int) + 1
+        reach = int(np.ceil(band / cell))
+        offsets = np.stack(np.meshgrid(np.arange(-reach, reach + 1), np.arange(-reach, reach + 1)), -1).reshape(-1, 2)
+        base = np.floor((pts - self.origin) / cell).astype(int)
+        cells = np.unique((base[:, None, :] + offsets[None]).reshape(-1, 2), axis=0)
+        cells = cells[((cells >= 0) & (cells < self.shape)).all(1)]
+        distance, _ = centerline.nearest(self.origin + (cells + 0.5) * cell)
+        half_diagonal = cell * np.sqrt(0.5)
+        # 0: far, 1: near, 2: decide per point.
+        self.state = np.zeros(tuple(self.shape), dtype=np.int8)
+        self.state[cells[:, 0], cells[:, 1]] = np.where(
+            distance < threshold - half_diagonal, 1, np.where(distance > threshold + half_diagonal, 0, 2))
+        # A band cell must not be claimed far by a neighbour's distance: unmarked cells are > band - cell away.
+        assert band - cell > threshold + half_diagonal
+
+    def farther_than(self, points: np.ndarray) -> np.ndarray:
+        ij = np.floor((points - self.origin) / self.cell).astype(np.int64)
+        on_grid = ((ij >= 0) & (ij < self.shape)).all(1)
+        state = np.zeros(len(points), dtype=np.int8)
+        state[on_grid] = self.state[ij[on_grid, 0], ij[on_grid, 1]]
+        out = state == 0
+        unsure = np.flatnonzero(state == 2)
+        if len(unsure):
+            out[unsure] = self.centerline.farther_than(points[unsure], self.threshold)
+        return out

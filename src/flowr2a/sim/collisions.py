@@ -81,28 +81,40 @@ def find_contacts(states, centre, forward, tracks: Tracks, offsets, config: Scor
     with warnings.catch_warnings():  # all-NaN windows: the track is not seen there
         warnings.simplefilter("ignore", RuntimeWarning)
         lo, hi = np.nanmin(pos, axis=1), np.nanmax(pos, axis=1)  # (T, K, 2)
-    track_centre = 0.5 * (lo + hi)
-    track_radius = 0.5 * np.linalg.norm(hi - lo, axis=-1) + np.linalg.norm(tracks.half_extent, axis=-1)
-    track_radius = np.where(np.isnan(track_radius), -np.inf, track_radius)  # never seen in the window
+    unseen = np.isnan(lo[..., 0])  # (T, K): the track is not seen in that window
+    # Far away instead of NaN: NaN arithmetic is several times slower in the (N, T, K) broad phase.
+    track_centre = np.where(unseen[..., None], 1e9, 0.5 * (lo + hi))
+    track_radius = np.where(unseen, 0.0, 0.5 * np.linalg.norm(np.nan_to_num(hi - lo), axis=-1))
+    track_radius += np.linalg.norm(tracks.half_extent, axis=-1)
     shift = 0.5 * reach * dt * speed  # (N, T): the projected boxes lie in a capsule around this point
-    ego_centre = centre + shift[..., None] * forward
-    ego_r = ego_radius + shift
-    gap = np.linalg.norm(ego_centre[:, :, None, :] - track_centre[None], axis=-1)  # (N, T, K)
-    traj, step, track = np.nonzero(gap <= ego_r[..., None] + track_radius[None])
+    # float32 relative to the t0 position is ample for a conservative test (plus a centimetre of margin).
+    origin = centre[0, 0]
+    ego_x = (centre[..., 0] - origin[0] + shift * forward[..., 0]).astype(np.float32)
+    ego_y = (centre[..., 1] - origin[1] + shift * forward[..., 1]).astype(np.float32)
+    track_x = (track_centre[..., 0] - origin[0]).astype(np.float32)
+    track_y = (track_centre[..., 1] - origin[1]).astype(np.float32)
+    reach_sum = ((ego_radius + 0.01 + shift).astype(np.float32)[..., None] + track_radius.astype(np.float32)[None]) ** 2
+    gap_x = ego_x[..., None] - track_x[None]  # (N, T, K)
+    gap_y = ego_y[..., None] - track_y[None]
+    gap_x *= gap_x
+    gap_y *= gap_y
+    gap_x += gap_y
+    traj, step, track = np.nonzero(gap_x <= reach_sum)
     hit = np.zeros((len(traj), len(offsets)), dtype=bool)
     extent = np.array([vehicle.half_length, 0.5 * vehicle.width])
+    track_circle = np.linalg.norm(tracks.half_extent, axis=-1)[track]  # (C,)
+    cand_centre, cand_forward = centre[traj, step], forward[traj, step]  # gathered once for every offset
+    cand_speed, cand_heading = speed[traj, step], states[traj, step, HEADING]
     for o, offset in enumerate(offsets):
-        target = step + offset
-        ok = target < steps_total
-        ok[ok] &= tracks.valid[target[ok], track[ok]]
+        target = np.minimum(step + offset, steps_total - 1)
+        ok = (step + offset < steps_total) & tracks.valid[target, track]
+        other = tracks.centre[target, track]
+        moved = cand_centre + (cand_speed * offset * dt)[:, None] * cand_forward
+        ok &= ((moved - other) ** 2).sum(-1) <= (ego_radius + track_circle) ** 2
         idx = np.flatnonzero(ok)
-        if not len(idx):
-            continue
-        tr, st, tk = traj[idx], step[idx], track[idx]
-        moved = centre[tr, st] + (speed[tr, st] * offset * dt)[:, None] * forward[tr, st]
         hit[idx, o] = rectangles_intersect(
-            moved, states[tr, st, HEADING], np.broadcast_to(extent, (len(idx), 2)),
-            tracks.centre[st + offset, tk], tracks.heading[st + offset, tk], tracks.half_extent[tk])
+            moved[idx], cand_heading[idx], np.broadcast_to(extent, (len(idx), 2)),
+            other[idx], tracks.heading[target[idx], track[idx]], tracks.half_extent[track[idx]])
     return Contacts(traj, step, track, hit, tuple(offsets))
 
 

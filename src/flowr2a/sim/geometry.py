@@ -25,19 +25,20 @@ def rectangles_intersect(c1, h1, e1, c2, h2, e2) -> np.ndarray:
     """Closed oriented rectangles (centre (N, 2), heading (N,), half extents (N, 2)) intersect?
 
     Separating axis theorem over the four edge normals; touching counts as intersecting, as shapely's
-    `intersects` does. A half extent of 0 gives a segment (the front bumper).
+    `intersects` does. A half extent of 0 gives a segment (the front bumper). With delta = h2 - h1 every
+    cross projection is |cos delta| or |sin delta|, which keeps this a handful of flops per pair.
     """
-    d = c2 - c1
-    u1 = np.stack([np.cos(h1), np.sin(h1)], -1)
-    v1 = np.stack([-u1[:, 1], u1[:, 0]], -1)
-    u2 = np.stack([np.cos(h2), np.sin(h2)], -1)
-    v2 = np.stack([-u2[:, 1], u2[:, 0]], -1)
-    overlap = np.ones(len(d), dtype=bool)
-    for axis in (u1, v1, u2, v2):
-        r1 = e1[:, 0] * np.abs((u1 * axis).sum(-1)) + e1[:, 1] * np.abs((v1 * axis).sum(-1))
-        r2 = e2[:, 0] * np.abs((u2 * axis).sum(-1)) + e2[:, 1] * np.abs((v2 * axis).sum(-1))
-        overlap &= np.abs((d * axis).sum(-1)) <= r1 + r2
-    return overlap
+    dx, dy = c2[:, 0] - c1[:, 0], c2[:, 1] - c1[:, 1]
+    cos1, sin1, cos2, sin2 = np.cos(h1), np.sin(h1), np.cos(h2), np.sin(h2)
+    delta = h2 - h1
+    ac, as_ = np.abs(np.cos(delta)), np.abs(np.sin(delta))
+    a1, b1, a2, b2 = e1[:, 0], e1[:, 1], e2[:, 0], e2[:, 1]
+    return (
+        (np.abs(dx * cos1 + dy * sin1) <= a1 + a2 * ac + b2 * as_)
+        & (np.abs(-dx * sin1 + dy * cos1) <= b1 + a2 * as_ + b2 * ac)
+        & (np.abs(dx * cos2 + dy * sin2) <= a2 + a1 * ac + b1 * as_)
+        & (np.abs(-dx * sin2 + dy * cos2) <= b2 + a1 * as_ + b1 * ac)
+    )
 
 
 def relative_angle(position: np.ndarray, forward: np.ndarray, target: np.ndarray) -> np.ndarray:

@@ -33,7 +33,7 @@ def _accel_levels(n: int) -> np.ndarray:
     lo, hi = ACCEL_RANGE
     if n == 1:
         return np.zeros(1)
-    n_neg = int(round((n - 1) * -lo / (hi - lo)))
+    n_neg = round((n - 1) * -lo / (hi - lo))
     n_neg = min(max(n_neg, 1), n - 1)
     n_pos = n - 1 - n_neg
     neg = np.linspace(lo, 0.0, n_neg + 1)[:-1]
@@ -107,7 +107,7 @@ def motion_primitives(ego_speed: float, num: int, seed: int) -> np.ndarray:
 
     # ---- grid: n_acc accelerations x (n_curv constant curvatures + 2 lane changes)
     grid_budget = num - num // 3
-    n_acc = max(1, int(round(math.sqrt(grid_budget / 2.0))))
+    n_acc = max(1, round(math.sqrt(grid_budget / 2.0)))
     n_prof = max(1, grid_budget // n_acc)
     n_lc = 2 if n_prof >= 4 else 0
     n_curv = n_prof - n_lc

@@ -14,7 +14,7 @@ from collections import OrderedDict
 import numpy as np
 
 from flowr2a.sim import aggregate
-from flowr2a.sim.centerline import Centerline
+from flowr2a.sim.centerline import Centerline, DeviationGrid
 from flowr2a.sim.collisions import Tracks, find_contacts, no_at_fault_collisions, ttc_violations
 from flowr2a.sim.comfort import comfort_checks, extended_comfort, history_comfort
 from flowr2a.sim.config import ScorerConfig
@@ -27,20 +27,22 @@ from flowr2a.sim.traffic_light_compliance import red_light_violations
 from flowr2a.world.scene import Scene
 
 MAP_RADIUS = 110.0  # m around the ego covered by the exact grid index (points beyond use a slow path)
-MAP_CELL = 0.5  # m
+MAP_CELL = 0.25  # m: smaller cells put fewer points on boundary cells (5x faster than 0.5)
 _CACHE: OrderedDict = OrderedDict()  # per-scene map index, centerline and human scores
 
 
 def _scene_context(scene: Scene, config: ScorerConfig) -> dict:
     """Map index and centerline of a scene (cached: labeling scores one scene in many calls)."""
-    key = (scene.token, id(scene.road_map))
+    key = (scene.token, id(scene.road_map), config.lane_keeping_deviation)
     if key not in _CACHE:
         if len(scene.road_map.route_centerline) < 2:
             raise ValueError(f"scene {scene.token} has no route (its route centerline has "
                              f"{len(scene.road_map.route_centerline)} points)")
+        centerline = Centerline(scene.road_map.route_centerline)
         _CACHE[key] = {
             "map": SceneMap.build(scene.road_map, scene.ego_state[:2], MAP_RADIUS, MAP_CELL),
-            "centerline": Centerline(scene.road_map.route_centerline),
+            "centerline": centerline,
+            "deviation": DeviationGrid(centerline, config.lane_keeping_deviation),
             "human": {},
         }
         while len(_CACHE) > 8:
@@ -90,8 +92,10 @@ def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, cont
         return np.where(worst < config.ddc_compliance_threshold, 1.0,
                         np.where(worst < config.ddc_violation_threshold, 0.5, 0.0))
 
-    distance, arclength = context["centerline"].nearest(centre.reshape(-1, 2))
-    distance, arclength = distance.reshape(n, t_count), arclength.reshape(n, t_count)
+    centerline = context["centerline"]
+    _, start_arc = centerline.nearest(centre[:1, 0])  # every plan starts from the same state
+    _, end_arc = centerline.nearest(centre[:, -1])
+    off_lane = context["deviation"].farther_than(centre.reshape(-1, 2)).reshape(n, t_count)
     return {
         "nc": nc,
         "collision_step": collision_step,
@@ -103,21 +107,21 @@ def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, cont
         "ttc_v1": ttc_v1,
         "ttc_step": np.where(first_ttc == np.iinfo(np.int64).max, -1, first_ttc),
         "ttc_time": ttc_time,
-        "progress": np.maximum(0.0, arclength[:, -1] - arclength[:, 0]),
-        "lk": lane_keeping(distance, areas.centre_in_intersection, config),
+        "progress": np.maximum(0.0, end_arc - start_arc[0]),
+        "lk": lane_keeping(off_lane, areas.centre_in_intersection, config),
         "c": comfort_checks(states, config.comfort, config.vehicle.rear_axle_to_center, v1=True, dt=dt).astype(float),
         "ego_area": np.stack([areas.non_drivable, areas.oncoming], axis=-1)[:, 5::5],
     }
 
 
-def lane_keeping(distance: np.ndarray, in_intersection: np.ndarray, config: ScorerConfig) -> np.ndarray:
-    """(N,) 0 once 20 consecutive non-intersection steps are > 0.5 m off the centerline."""
+def lane_keeping(off_lane: np.ndarray, in_intersection: np.ndarray, config: ScorerConfig) -> np.ndarray:
+    """(N,) 0 once 20 consecutive non-intersection steps are > 0.5 m off the centerline (N, T)."""
     limit = int(np.ceil(config.lane_keeping_horizon / config.tracker.dt))
-    counter = np.zeros(len(distance), dtype=int)
-    failed = np.zeros(len(distance), dtype=bool)
-    for t in range(distance.shape[1]):
+    counter = np.zeros(len(off_lane), dtype=int)
+    failed = np.zeros(len(off_lane), dtype=bool)
+    for t in range(off_lane.shape[1]):
         skip = in_intersection[:, t]
-        deviates = distance[:, t] > config.lane_keeping_deviation
+        deviates = off_lane[:, t]
         counter = np.where(skip, counter, np.where(deviates, counter + 1, 0))
         failed |= counter >= limit
     return np.where(failed, 0.0, 1.0)

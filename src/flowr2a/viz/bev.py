@@ -20,8 +20,8 @@ from matplotlib.collections import LineCollection, PatchCollection
 from matplotlib.colors import Normalize
 from matplotlib.figure import Figure
 from matplotlib.lines import Line2D
-from matplotlib.path import Path as MplPath
 from matplotlib.patches import Patch, Polygon
+from matplotlib.path import Path as MplPath
 from matplotlib.ticker import FuncFormatter
 
 from flowr2a.world.road_map import DRIVABLE_LAYERS, MapLayer
@@ -126,7 +126,7 @@ def _light_connectors(scene: Scene) -> np.ndarray:
     road_map = scene.road_map
     ever_red = np.asarray(scene.red_lights).any(axis=0) | np.asarray(scene.red_lights_history).any(axis=0)
     connectors = road_map.indices(MapLayer.LANE_CONNECTOR)
-    lit = set(int(m) for m in connectors if ever_red[m])
+    lit = {int(m) for m in connectors if ever_red[m]}
     if lit:
         midpoints = {}
         for m in connectors:
@@ -141,7 +141,8 @@ def _light_connectors(scene: Scene) -> np.ndarray:
     return np.array(sorted(lit), dtype=np.int64)
 
 
-def _draw_map(ax: Axes, scene: Scene, frame: _Frame, extent: float) -> None:
+def _draw_map(ax: Axes, scene: Scene, frame: _Frame, extent: float) -> tuple[bool, bool]:
+    """Draw the map layers near the view; return whether (lights, crosswalks) were drawn."""
     road_map = scene.road_map
     centre = frame.centre()
     rings = {}
@@ -179,8 +180,8 @@ def _draw_map(ax: Axes, scene: Scene, frame: _Frame, extent: float) -> None:
         if layers[m] == MapLayer.LANE:
             for i, j in _arrow_segments(line, centre, extent):
                 ax.annotate("", xy=line[j], xytext=line[i],
-                            arrowprops=dict(arrowstyle="-|>", color="#8a8a8a", lw=0.6, mutation_scale=8,
-                                            shrinkA=0, shrinkB=0),
+                            arrowprops={"arrowstyle": "-|>", "color": "#8a8a8a", "lw": 0.6, "mutation_scale": 8,
+                                            "shrinkA": 0, "shrinkB": 0},
                             zorder=3, annotation_clip=True)
 
     # Traffic lights at t0: each signalised connector's centerline and a stop bar at its entry.
@@ -206,6 +207,8 @@ def _draw_map(ax: Axes, scene: Scene, frame: _Frame, extent: float) -> None:
     if len(route_line) >= 2:
         ax.plot(route_line[:, 0], route_line[:, 1], color=ROUTE_COLOR, linewidth=1.0, linestyle=(0, (6, 4)),
                 alpha=0.8, zorder=5)
+    has_crosswalks = any(layers[m] == MapLayer.CROSSWALK for m in rings)
+    return len(lit) > 0, has_crosswalks
 
 
 def _draw_objects(ax: Axes, scene: Scene, frame: _Frame, extent: float) -> set[str]:
@@ -241,8 +244,8 @@ def _draw_objects(ax: Axes, scene: Scene, frame: _Frame, extent: float) -> set[s
         if speed > 0.3:
             tip = frame.page(np.array([x, y]) + VELOCITY_ARROW_SECONDS * np.array([vx, vy]))
             ax.annotate("", xy=tip, xytext=page_centre,
-                        arrowprops=dict(arrowstyle="-|>", color="black", lw=0.8, mutation_scale=7,
-                                        shrinkA=0, shrinkB=0),
+                        arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 0.8, "mutation_scale": 7,
+                                        "shrinkA": 0, "shrinkB": 0},
                         zorder=8, annotation_clip=True)
     return drawn
 
@@ -303,7 +306,7 @@ def _draw_trajectories(ax: Axes, frame: _Frame, trajectories, values, metric_nam
     colorbar.set_label(metric_name or "value")
 
 
-def _legend(ax: Axes, scene: Scene, present: set[str], has_lights: bool) -> None:
+def _legend(ax: Axes, present: set[str], has_lights: bool, has_crosswalks: bool) -> None:
     handles = [
         Patch(facecolor=EGO_COLOR, edgecolor="black", label="ego (t0)"),
         Line2D([], [], color="black", marker="o", markerfacecolor="white", markersize=4, label="human future"),
@@ -316,7 +319,7 @@ def _legend(ax: Axes, scene: Scene, present: set[str], has_lights: bool) -> None
     if has_lights:
         handles.append(Line2D([], [], color=RED_LIGHT, linewidth=2.5, label="red light (t0)"))
         handles.append(Line2D([], [], color=GREEN_LIGHT, linewidth=2.5, label="not red (t0)"))
-    if (scene.road_map.polygon_layers == MapLayer.CROSSWALK).any():
+    if has_crosswalks:
         handles.append(Patch(facecolor="none", edgecolor=CROSSWALK_COLOR, hatch="////", label="crosswalk"))
     ax.legend(handles=handles, loc="lower left", fontsize=6.5, framealpha=0.85, ncol=2, handlelength=1.8)
 
@@ -343,12 +346,12 @@ def draw_scene(
         ax = figure.add_subplot()
     frame = _Frame(scene, ego_frame)
 
-    _draw_map(ax, scene, frame, extent)
+    has_lights, has_crosswalks = _draw_map(ax, scene, frame, extent)
     present = _draw_objects(ax, scene, frame, extent)
     if trajectories is not None:
         _draw_trajectories(ax, frame, trajectories, values, metric_name)
     _draw_ego(ax, scene, frame)
-    _legend(ax, scene, present, has_lights=len(_light_connectors(scene)) > 0)
+    _legend(ax, present, has_lights, has_crosswalks)
 
     cx, cy = frame.centre()
     ax.set_xlim(cx - extent, cx + extent)
