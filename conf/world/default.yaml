@@ -57,3 +57,18 @@ log:
   first_frame_time: 2.0
   object_horizon_steps: 61
   object_range: 100.0
+
+reference_planner:  # PDM-Closed-style plan stored in every scene: the EP normaliser
+  lateral_offsets: [0.0, -1.0, 1.0]
+  speed_fractions: [0.2, 0.4, 0.6, 0.8, 1.0]
+  fallback_speed_limit: 15.0
+  min_gap: 1.0
+  headway: 1.5
+  max_accel: 1.5
+  max_decel: 3.0
+  exponent: 10.0
+  lead_refresh_steps: 2
+  horizon_steps: 40
+  dt: 0.1
+  ego_front: 4.049
+  ego_half_width: 1.1485

@@ -97,8 +97,10 @@ class DeviationGrid:
         reach = int(np.ceil(band / cell))
         offsets = np.stack(np.meshgrid(np.arange(-reach, reach + 1), np.arange(-reach, reach + 1)), -1).reshape(-1, 2)
         base = np.floor((pts - self.origin) / cell).astype(int)
-        cells = np.unique((base[:, None, :] + offsets[None]).reshape(-1, 2), axis=0)
-        cells = cells[((cells >= 0) & (cells < self.shape)).all(1)]
+        marked = np.zeros(tuple(self.shape), dtype=bool)
+        for dx, dy in offsets:  # the grid spans the line plus the band, so no index leaves it
+            marked[base[:, 0] + dx, base[:, 1] + dy] = True
+        cells = np.argwhere(marked)
         distance, _ = centerline.nearest(self.origin + (cells + 0.5) * cell)
         half_diagonal = cell * np.sqrt(0.5)
         # 0: far, 1: near, 2: decide per point.

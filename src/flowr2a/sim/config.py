@@ -7,6 +7,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+from flowr2a.config_utils import from_dict
+
 
 @dataclass(frozen=True)
 class VehicleConfig:
@@ -103,6 +105,11 @@ class ScorerConfig:
     def __post_init__(self):
         if self.ep_normalisation not in ("pairwise", "batch"):
             raise ValueError(f"ep_normalisation={self.ep_normalisation!r}; allowed: 'pairwise', 'batch'")
+
+    @classmethod
+    def from_dict(cls, data: dict | None) -> "ScorerConfig":
+        """Build from a plain (Hydra) mapping, e.g. `conf/sim/navsim.yaml`; unknown keys are errors."""
+        return from_dict(cls, data, "sim")
 
     @property
     def ttc_offsets(self) -> tuple[int, ...]:

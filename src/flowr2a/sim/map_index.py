@@ -60,15 +60,9 @@ class MapIndex:
             edge_b.append(b[edge_ids])
             boundary = np.unique(touched)
             boundary_sets.append(boundary)
-            lo = np.floor((ring.min(0) - origin) / cell).astype(int).clip(0, n - 1)
-            hi = np.floor((ring.max(0) - origin) / cell).astype(int).clip(0, n - 1)
-            gx, gy = np.meshgrid(np.arange(lo[0], hi[0] + 1), np.arange(lo[1], hi[1] + 1), indexing="ij")
-            ids = (gx * n + gy).ravel()
-            ids = ids[~np.isin(ids, boundary)]
-            poly = shapely.Polygon(ring)
-            shapely.prepare(poly)
-            contained = shapely.contains_xy(poly, centres_x[ids // n], centres_y[ids % n])
-            inside[ids[contained]] |= _bit(index, words)
+            inside_cells = _scanline_cells(ring, origin, cell, n)
+            inside_cells = inside_cells[~np.isin(inside_cells, boundary)]
+            inside[inside_cells] |= _bit(index, words)
         all_cells = np.concatenate(cell_ids)
         order = np.argsort(all_cells, kind="stable")
         all_cells = all_cells[order]
@@ -136,6 +130,33 @@ class MapIndex:
             inside = shapely.contains_xy(shapely.Polygon(ring), points[:, 0], points[:, 1])
             out[inside] |= _bit(index, self.words)
         return out
+
+
+def _scanline_cells(ring: np.ndarray, origin: np.ndarray, cell: float, n: int) -> np.ndarray:
+    """Ids of the grid cells whose centre is inside the ring (even-odd rule along each cell row)."""
+    a, b = ring, np.roll(ring, -1, axis=0)
+    lo = max(0, int(np.floor((ring[:, 1].min() - origin[1]) / cell)))
+    hi = min(n - 1, int(np.ceil((ring[:, 1].max() - origin[1]) / cell)))
+    if hi < lo:
+        return np.zeros(0, dtype=np.int64)
+    rows = np.arange(lo, hi + 1)
+    y = origin[1] + (rows + 0.5) * cell  # (R,)
+    crosses = (a[None, :, 1] <= y[:, None]) != (b[None, :, 1] <= y[:, None])  # (R, E) half-open rule
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x = a[None, :, 0] + (y[:, None] - a[None, :, 1]) * (b[None, :, 0] - a[None, :, 0]) / (b[None, :, 1] - a[None, :, 1])
+    x = np.sort(np.where(crosses, x, np.inf), axis=1)  # crossings first, in order, per row
+    count = crosses.sum(1)
+    ids = []
+    for pair in range(0, int(count.max(initial=0)) // 2):
+        has = count > 2 * pair + 1
+        x0, x1 = x[has, 2 * pair], x[has, 2 * pair + 1]
+        first = np.ceil((x0 - origin[0]) / cell - 0.5).astype(np.int64).clip(0, n)
+        last = np.floor((x1 - origin[0]) / cell - 0.5).astype(np.int64).clip(-1, n - 1)
+        length = np.maximum(last - first + 1, 0)
+        row_of = np.repeat(rows[has], length)
+        col = np.repeat(first, length) + np.arange(length.sum()) - np.repeat(np.cumsum(length) - length, length)
+        ids.append(col * n + row_of)
+    return np.concatenate(ids) if ids else np.zeros(0, dtype=np.int64)
 
 
 def _cells_touched(a: np.ndarray, b: np.ndarray, origin: np.ndarray, cell: float, n: int):

@@ -8,30 +8,13 @@ lights (what PDM-Closed can know), and the best v2 score without EC wins.
 from __future__ import annotations
 
 import dataclasses
-from dataclasses import dataclass
 
 import numpy as np
 
+from flowr2a.world.config import ReferencePlannerConfig
 from flowr2a.world.geometry import Path, offset_polyline
 from flowr2a.world.road_map import LANE_LAYERS
 from flowr2a.world.scene import Scene
-
-
-@dataclass(frozen=True)
-class ReferencePlannerConfig:
-    lateral_offsets: tuple[float, ...] = (0.0, -1.0, 1.0)
-    speed_fractions: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
-    fallback_speed_limit: float = 15.0
-    min_gap: float = 1.0
-    headway: float = 1.5
-    max_accel: float = 1.5
-    max_decel: float = 3.0
-    exponent: float = 10.0
-    lead_refresh_steps: int = 2
-    horizon_steps: int = 40
-    dt: float = 0.1
-    ego_front: float = 4.049
-    ego_half_width: float = 1.1485
 
 
 def forecast_scene(scene: Scene) -> Scene:

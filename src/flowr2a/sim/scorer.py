@@ -168,7 +168,8 @@ def score(scene: Scene, trajectories: np.ndarray, config: ScorerConfig | None = 
     if config.human_filter:
         human_key = (id(scene.object_states), config)
         if human_key not in context["human"]:
-            context["human"][human_key] = _score_alone(scene, scene.human_future[None], config, context)
+            # NAVSIM simulates the human's 8 logged poses at 0.5 s (get_future_trajectory(8)), alone.
+            context["human"][human_key] = _score_alone(scene, scene.human_poses[None], config, context)
         filtered = aggregate.human_filtered(m, context["human"][human_key])
     m["epdms"] = aggregate.epdms(filtered, config)
     return ScoreResult(states=states, **m)

@@ -5,8 +5,9 @@
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
+
+from flowr2a.config_utils import from_dict
 
 
 @dataclass(frozen=True)
@@ -80,44 +81,34 @@ class LogConfig:
 
 
 @dataclass(frozen=True)
+class ReferencePlannerConfig:
+    """PDM-Closed-style planner whose plan normalises EP (navsim_scoring.md §5); stored in every scene."""
+
+    lateral_offsets: tuple[float, ...] = (0.0, -1.0, 1.0)
+    speed_fractions: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
+    fallback_speed_limit: float = 15.0
+    min_gap: float = 1.0
+    headway: float = 1.5
+    max_accel: float = 1.5
+    max_decel: float = 3.0
+    exponent: float = 10.0
+    lead_refresh_steps: int = 2
+    horizon_steps: int = 40
+    dt: float = 0.1
+    ego_front: float = 4.049
+    ego_half_width: float = 1.1485
+
+
+@dataclass(frozen=True)
 class WorldConfig:
     map: MapConfig = field(default_factory=MapConfig)
     lights: LightConfig = field(default_factory=LightConfig)
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
     log: LogConfig = field(default_factory=LogConfig)
+    reference_planner: ReferencePlannerConfig = field(default_factory=ReferencePlannerConfig)
 
     @classmethod
     def from_dict(cls, data: dict | None) -> "WorldConfig":
-        """Build from a plain (Hydra) mapping; unknown keys are an error that names them."""
-        data = dict(data or {})
-        kwargs = {}
-        for f in dataclasses.fields(cls):
-            if f.name in data:
-                kwargs[f.name] = _build(f.type, f.name, data.pop(f.name))
-        if data:
-            raise ValueError(f"unknown world config keys {sorted(data)}; allowed: {[f.name for f in dataclasses.fields(cls)]}")
-        return cls(**kwargs)
-
-
-_SECTIONS = {"map": MapConfig, "lights": LightConfig, "traffic": TrafficConfig, "expert": ExpertConfig, "log": LogConfig}
-
-
-def _build(_type, name: str, value: dict):
-    section = _SECTIONS[name]
-    value = dict(value)
-    allowed = {f.name: f for f in dataclasses.fields(section)}
-    unknown = sorted(set(value) - set(allowed))
-    if unknown:
-        raise ValueError(f"unknown keys {unknown} in world.{name}; allowed: {sorted(allowed)}")
-    kwargs = {}
-    for key, item in value.items():
-        default = getattr(section(), key)
-        if isinstance(default, tuple):
-            item = tuple(item)
-            if len(item) == 2 and isinstance(item[0], (int, float)) and item[0] > item[1]:
-                raise ValueError(f"world.{name}.{key}={list(item)} is an empty range (low > high)")
-        elif isinstance(default, dict):
-            item = dict(item)
-        kwargs[key] = item
-    return section(**kwargs)
+        """Build from a plain (Hydra) mapping; unknown keys and empty ranges are errors that name them."""
+        return from_dict(cls, data, "world")

@@ -156,7 +156,7 @@ def generate_log(cfg: WorldConfig, seed: int, split: str, log_index: int, with_r
         if with_reference:
             from flowr2a.sim.reference_planner import plan_reference  # sim builds on world, not the reverse
 
-            scene = dataclasses.replace(scene, reference_trajectory=plan_reference(scene))
+            scene = dataclasses.replace(scene, reference_trajectory=plan_reference(scene, cfg.reference_planner))
         scenes.append(scene)
         previous = token
     return scenes

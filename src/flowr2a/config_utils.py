@@ -1,0 +1,41 @@
+"""Build (nested, frozen) dataclass configs from plain mappings such as Hydra nodes, strictly.
+
+Unknown keys, wrong nesting and empty (low > high) ranges are errors that name the key and what is
+allowed, so a typo on the command line fails before any work starts.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import typing
+from typing import Any
+
+
+def from_dict(cls: type, data: Any, path: str):
+    """`cls(**data)` with nested dataclasses built recursively and lists turned into tuples."""
+    if data is None:
+        return cls()
+    if not isinstance(data, dict):
+        raise ValueError(f"{path} must be a mapping of {cls.__name__} fields; got {data!r}")
+    hints = typing.get_type_hints(cls)
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        raise ValueError(f"unknown keys {unknown} in {path}; allowed: {sorted(fields)}")
+    kwargs = {}
+    for key, value in data.items():
+        hint = hints[key]
+        where = f"{path}.{key}"
+        if dataclasses.is_dataclass(hint):
+            kwargs[key] = from_dict(hint, value, where)
+            continue
+        if typing.get_origin(hint) is tuple:
+            value = tuple(value)
+            args = typing.get_args(hint)
+            if len(args) == 2 and args[1] is not Ellipsis and len(value) == 2 and all(
+                    isinstance(v, (int, float)) for v in value) and value[0] > value[1]:
+                raise ValueError(f"{where}={list(value)} is an empty range (low > high)")
+        elif typing.get_origin(hint) is dict or hint is dict:
+            value = dict(value)
+        kwargs[key] = value
+    return cls(**kwargs)

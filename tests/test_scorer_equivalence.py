@@ -1,0 +1,77 @@
+"""The batched scorer gives the reference scorer's numbers on generated scenes (the oracle test).
+
+Discrete metrics must be identical, continuous ones within 1e-5. The default run covers 50 scenes with a
+few dozen trajectories each; `-m slow` runs 50 scenes x 300 trajectories.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from flowr2a.sim.motion_primitives import motion_primitives
+from flowr2a.sim.reference import score_reference
+from flowr2a.sim.result import SCALAR_METRICS
+from flowr2a.sim.scorer import score
+from flowr2a.world.config import WorldConfig
+from flowr2a.world.generator import generate_log
+
+CONTINUOUS = {"progress", "ep", "ep_v1", "ep_safe", "pdms", "pdm_score", "epdms"}
+NUM_LOGS = 25  # two frames of each: 50 scenes
+
+
+@pytest.fixture(scope="module")
+def scenes():
+    out = []
+    for log_index in range(NUM_LOGS):
+        frames = generate_log(WorldConfig(), 7, "test", log_index)
+        out += [frames[0], frames[2]]
+    return out
+
+
+def trajectory_set(scene, num: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    human = scene.human_future
+    perturbed = human[None] + rng.normal(0.0, 0.4, (4, 40, 3)) * np.array([1.0, 1.0, 0.02])
+    primitives = motion_primitives(float(scene.ego_state[3]), num - 6, seed)
+    return np.concatenate([human[None], scene.reference_trajectory[None], perturbed, primitives])
+
+
+def assert_same(scene, batched, reference):
+    for name in SCALAR_METRICS:
+        a, b = getattr(batched, name), getattr(reference, name)
+        if name in CONTINUOUS:
+            np.testing.assert_allclose(a, b, atol=1e-5, err_msg=f"{name} in scene {scene.token}")
+        else:
+            np.testing.assert_array_equal(a, b, err_msg=f"{name} in scene {scene.token}")
+    np.testing.assert_allclose(batched.ttc_time, reference.ttc_time, atol=1e-9, err_msg=f"ttc_time in {scene.token}")
+    np.testing.assert_array_equal(batched.ego_area, reference.ego_area, err_msg=f"ego_area in {scene.token}")
+    np.testing.assert_allclose(batched.states, reference.states, atol=1e-6, err_msg=f"states in {scene.token}")
+
+
+def _check(scenes, num):
+    types = set()
+    for i, scene in enumerate(scenes):
+        trajectories = trajectory_set(scene, num, i)
+        assert_same(scene, score(scene, trajectories), score_reference(scene, trajectories))
+        types.add(scene.scene_type)
+    assert types == {"straight", "curve", "intersection_4way", "intersection_t"}
+
+
+def test_batched_equals_reference_on_generated_scenes(scenes):
+    _check(scenes, 24)
+
+
+@pytest.mark.slow
+def test_batched_equals_reference_on_generated_scenes_large(scenes):
+    _check(scenes, 300)
+
+
+def test_the_set_exercises_the_rules(scenes):
+    """The comparison is only meaningful if hard constraints actually fail in it."""
+    fails = {name: 0 for name in ("nc", "dac", "ddc", "tlc", "ttc")}
+    for i, scene in enumerate(scenes[:20]):
+        r = score(scene, trajectory_set(scene, 24, i))
+        for name in fails:
+            fails[name] += int((getattr(r, name) < 1).sum())
+    assert all(count > 0 for count in fails.values()), fails
