@@ -9,6 +9,7 @@ map:
   arm_length: 110.0
   road_length: 260.0
   junction_margin: 3.0
+  junction_kerb_margin: 1.0
   curve_radius: [30.0, 90.0]
   curve_angle_deg: [35.0, 110.0]
   speed_limit: [11.0, 16.7]
@@ -37,19 +38,21 @@ traffic:
   idm_comfort_decel: 2.5
   idm_max_decel: 8.0
   yield_horizon: 3.0
+  max_lateral_accel: 3.0
 
 expert:
   speed_factor: [0.8, 1.08]
   headway: [1.0, 1.8]
   max_accel: [1.0, 2.2]
   comfort_decel: [2.0, 3.5]
+  max_lateral_accel: [2.0, 3.2]
   lane_change_duration: [3.0, 4.5]
   lane_change_trigger: 40.0
   speeding_probability: 0.08
   speeding_factor: [1.15, 1.35]
   run_light_probability: 0.06
   wander_probability: 0.12
-  wander_amplitude: [0.4, 1.0]
+  wander_amplitude: [0.15, 0.45]
   tailgate_probability: 0.08
 
 log:

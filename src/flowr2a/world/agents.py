@@ -33,6 +33,7 @@ class Driver:
     min_gap: float
     max_decel: float
     ignores_lights: bool = False
+    max_lateral_accel: float = 3.0  # m/s^2: slows for curves ahead to keep v^2 |kappa| below this
     brake_time: float | None = None  # log time of a sudden slow-down (the future is not in the history)
     brake_speed: float = 0.0
 
@@ -69,12 +70,12 @@ class Agent:
 
 
 def lane_path(layout: MapLayout, lane_ids: list[str]) -> tuple[Path, list[tuple[float, int]]]:
-    """Chain lane centerlines into one path; stop lines sit where a signalised connector begins."""
+    """Chain lane centerlines into one path; stop lines sit `stop_setback` before a signalised connector."""
     points, stops, length = [], [], 0.0
     for lane_id in lane_ids:
         lane = layout.lanes[lane_id]
         if lane.layer == MapLayer.LANE_CONNECTOR and lane.light_group is not None:
-            stops.append((length, lane.light_group))
+            stops.append((length - layout.stop_setback, lane.light_group))
         chunk = lane.centerline if not points else lane.centerline[1:]
         if points:
             length += float(np.linalg.norm(chunk[0] - points[-1][-1]))
@@ -102,4 +103,5 @@ def sample_driver(cfg: TrafficConfig, limit: float, rng: np.random.Generator) ->
         comfort_decel=cfg.idm_comfort_decel,
         min_gap=cfg.idm_min_gap,
         max_decel=cfg.idm_max_decel,
+        max_lateral_accel=cfg.max_lateral_accel,
     )

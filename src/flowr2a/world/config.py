@@ -21,6 +21,7 @@ class MapConfig:
     arm_length: float = 110.0  # m, each junction arm
     road_length: float = 260.0  # m, straight and curved roads
     junction_margin: float = 3.0  # m added to the widest arm half-width to size the junction
+    junction_kerb_margin: float = 1.0  # m of drivable area beyond each connector's edges
     curve_radius: tuple[float, float] = (30.0, 90.0)
     curve_angle_deg: tuple[float, float] = (35.0, 110.0)
     speed_limit: tuple[float, float] = (11.0, 16.7)  # m/s (40-60 km/h)
@@ -53,6 +54,7 @@ class TrafficConfig:
     idm_comfort_decel: float = 2.5
     idm_max_decel: float = 8.0
     yield_horizon: float = 3.0  # s: agents yield to others predicted to enter their corridor
+    max_lateral_accel: float = 3.0  # m/s^2 in curves
 
 
 @dataclass(frozen=True)
@@ -61,6 +63,7 @@ class ExpertConfig:
     headway: tuple[float, float] = (1.0, 1.8)
     max_accel: tuple[float, float] = (1.0, 2.2)
     comfort_decel: tuple[float, float] = (2.0, 3.5)
+    max_lateral_accel: tuple[float, float] = (2.0, 3.2)  # m/s^2 in curves
     lane_change_duration: tuple[float, float] = (3.0, 4.5)
     lane_change_trigger: float = 40.0  # m to a blocking obstacle
     # Rule deviations: the human mostly, not always, obeys the rules.
@@ -68,7 +71,7 @@ class ExpertConfig:
     speeding_factor: tuple[float, float] = (1.15, 1.35)
     run_light_probability: float = 0.06
     wander_probability: float = 0.12
-    wander_amplitude: tuple[float, float] = (0.4, 1.0)
+    wander_amplitude: tuple[float, float] = (0.15, 0.45)  # m
     tailgate_probability: float = 0.08
 
 

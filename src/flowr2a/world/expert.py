@@ -28,6 +28,7 @@ def sample_expert(cfg: ExpertConfig, limit: float, rng: np.random.Generator) -> 
         min_gap=1.5 if deviations["tailgates"] else 2.5,
         max_decel=8.0,
         ignores_lights=deviations["runs_lights"],
+        max_lateral_accel=rng.uniform(*cfg.max_lateral_accel) * (1.5 if deviations["speeding"] else 1.0),
     )
     return driver, deviations
 
@@ -51,6 +52,10 @@ class EgoBehaviour:
     change_start: float | None = None
     change_from: float = 0.0
     change_to: float = 0.0
+
+    def settle(self, ego: Agent) -> None:
+        """Start the ego where its lateral law puts it, so the first step has no sideways jump."""
+        ego.lateral = self.base + self.wander_amplitude * np.sin(2 * np.pi * ego.s / self.wander_length + self.wander_phase)
 
     def update_lateral(self, ego: Agent, agents: list[Agent], boxes: np.ndarray, time: float, dt: float) -> None:
         if self.change_start is None and len(self.lane_offsets) > 1 and ego.speed > 1.0:

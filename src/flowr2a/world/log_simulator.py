@@ -13,6 +13,7 @@ from flowr2a.world.agents import Agent
 from flowr2a.world.traffic_lights import GREEN, RED, YELLOW, SignalPlan
 
 LOOKAHEAD = 70.0  # m along the path in which obstacles count
+CURVE_PREVIEW = 4.0  # s of travel over which drivers look for curves
 PREDICTION_TIMES = np.array([0.5, 1.0, 1.5, 2.0, 2.5, 3.0])
 
 
@@ -101,6 +102,9 @@ def idm_acceleration(agent: Agent, gap: float, lead_speed: float, time: float) -
     if driver.brake_time is not None and time >= driver.brake_time:
         desired = driver.brake_speed
     v = agent.speed
+    ahead = agent.s + np.linspace(0.0, max(10.0, CURVE_PREVIEW * v), 9)
+    curvature = float(np.abs(agent.path.curvature_at(ahead)).max())
+    desired = min(desired, np.sqrt(driver.max_lateral_accel / max(curvature, 1e-4)))
     free = 1.0 - (v / max(desired, 0.1)) ** 4
     if np.isfinite(gap):
         dynamic = driver.min_gap + v * driver.headway + v * (v - lead_speed) / (

@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import shapely
 from scipy.spatial import ConvexHull
 
 from flowr2a.world.config import MapConfig
@@ -56,6 +57,7 @@ class MapLayout:
     crosswalks: list[np.ndarray]
     crossings: list[Crossing]
     num_light_groups: int  # 0: unsignalised
+    stop_setback: float  # m before a signalised connector where drivers stop (clear of the crosswalk)
     route_options: list[tuple[list[str], str]]  # (route roadblocks, ego roadblock) an ego may follow
 
     def transform(self, angle: float, shift: np.ndarray) -> "MapLayout":
@@ -167,6 +169,7 @@ def build_road(cfg: MapConfig, rng: np.random.Generator, curved: bool) -> MapLay
         crosswalks=[],
         crossings=crossings,
         num_light_groups=0,
+        stop_setback=0.0,
         route_options=[(["road_fwd"], "road_fwd")],
     )
 
@@ -219,7 +222,7 @@ def build_junction(cfg: MapConfig, rng: np.random.Generator, num_arms: int) -> M
         crossings.append(Crossing(mid - normal * (reach_r + cfg.sidewalk_offset),
                                   mid + normal * (reach_l + cfg.sidewalk_offset)))
     hull = np.asarray(edge_corners)
-    intersection = hull[ConvexHull(hull).vertices]
+    hull = hull[ConvexHull(hull).vertices]
     signalised = rng.random() >= cfg.unsignalised_probability
     route_options = []
     for a in range(num_arms):
@@ -244,6 +247,8 @@ def build_junction(cfg: MapConfig, rng: np.random.Generator, num_arms: int) -> M
                 inbound[a][i].successors.append(lane.id)
                 lane.successors.append(outbound[b][j].id)
             route_options.append(([f"arm{a}_in", block, f"arm{b}_out"], f"arm{a}_in"))
+    intersection = _junction_area(hull, [lane for lane in lanes.values() if lane.layer == MapLayer.LANE_CONNECTOR],
+                                  cfg.junction_kerb_margin)
     return MapLayout(
         scene_type="intersection_4way" if num_arms == 4 else "intersection_t",
         lanes=lanes,
@@ -253,8 +258,20 @@ def build_junction(cfg: MapConfig, rng: np.random.Generator, num_arms: int) -> M
         crosswalks=crosswalks,
         crossings=crossings,
         num_light_groups=2 if signalised else 0,
+        stop_setback=2.0 + cfg.crosswalk_width,  # the crosswalk spans 1 .. 1 + width m outside the junction
         route_options=route_options,
     )
+
+
+def _junction_area(hull: np.ndarray, connectors: list[Lane], margin: float) -> np.ndarray:
+    """The INTERSECTION polygon: the hull of the arms' mouths grown to hold every connector with a margin,
+    so that a car turning on a connector keeps its corners on the drivable area (a kerb radius, not a chamfer)."""
+    area = shapely.Polygon(hull)
+    for lane in connectors:
+        area = area.union(shapely.LineString(lane.centerline).buffer(0.5 * lane.width + margin, cap_style="flat"))
+    area = shapely.Polygon(area.exterior) if area.geom_type == "Polygon" else shapely.Polygon(area.convex_hull.exterior)
+    ring = np.asarray(area.simplify(0.05).exterior.coords)[:-1]
+    return ring
 
 
 def _lane_pairs(turn: str, n_in: int, n_out: int) -> list[tuple[int, int]]:

@@ -31,7 +31,7 @@ def make_ego(layout: MapLayout, chain: list[str], cfg: WorldConfig, rng: np.rand
     first = layout.lanes[chain[0]]
     driver, deviations = sample_expert(cfg.expert, first.speed_limit, rng)
     if len(chain) > 1:  # start before the junction so that the frames see the approach or the turn
-        entry = stops[0][0] if stops else first.centerline.shape[0] - 1.0
+        entry = stops[0][0] if stops else first.centerline.shape[0] - 1.0 - layout.stop_setback
         start_s = max(5.0, entry - rng.uniform(15.0, 95.0))
     else:
         start_s = rng.uniform(60.0, 110.0)
@@ -47,6 +47,7 @@ def make_ego(layout: MapLayout, chain: list[str], cfg: WorldConfig, rng: np.rand
         wander_amplitude=rng.uniform(*cfg.expert.wander_amplitude) if deviations["wanders"] else 0.0,
         wander_phase=rng.uniform(0, 2 * np.pi),
     )
+    behaviour.settle(ego)
     return ego, behaviour, deviations
 
 
