@@ -8,17 +8,23 @@ from flowr2a.sim.config import VehicleConfig
 
 
 def ego_points(states: np.ndarray, vehicle: VehicleConfig) -> dict[str, np.ndarray]:
-    """Rear axle (..., 2), centre (..., 2) and corners (..., 4, 2) in NAVSIM order FL, RL, RR, FR."""
+    """Corners (..., 4, 2) in NAVSIM order FL, RL, RR, FR, centre and rear axle (..., 2), heading vector.
+
+    All six points live in one (..., 6, 2) array ("all") so that map queries need no copy.
+    """
     heading = states[..., 2]
-    forward = np.stack([np.cos(heading), np.sin(heading)], axis=-1)
-    left = np.stack([-forward[..., 1], forward[..., 0]], axis=-1)
-    rear = states[..., :2]
-    centre = rear + vehicle.rear_axle_to_center * forward
+    cos, sin = np.cos(heading), np.sin(heading)
     hl, hw = vehicle.half_length, 0.5 * vehicle.width
-    corners = np.stack(
-        [centre + hl * forward + hw * left, centre - hl * forward + hw * left,
-         centre - hl * forward - hw * left, centre + hl * forward - hw * left], axis=-2)
-    return {"rear": rear, "centre": centre, "corners": corners, "forward": forward}
+    out = np.empty((*heading.shape, 6, 2))
+    out[..., 5, 0], out[..., 5, 1] = states[..., 0], states[..., 1]  # rear axle
+    cx = states[..., 0] + vehicle.rear_axle_to_center * cos
+    cy = states[..., 1] + vehicle.rear_axle_to_center * sin
+    out[..., 4, 0], out[..., 4, 1] = cx, cy
+    for i, (along, across) in enumerate(((hl, hw), (-hl, hw), (-hl, -hw), (hl, -hw))):
+        out[..., i, 0] = cx + along * cos - across * sin
+        out[..., i, 1] = cy + along * sin + across * cos
+    forward = np.stack([cos, sin], axis=-1)
+    return {"all": out, "corners": out[..., :4, :], "centre": out[..., 4, :], "rear": out[..., 5, :], "forward": forward}
 
 
 def rectangles_intersect(c1, h1, e1, c2, h2, e2) -> np.ndarray:

@@ -89,10 +89,12 @@ class MapIndex:
     def query(self, points: np.ndarray) -> np.ndarray:
         """(N, 2) points -> (N, W) uint64 membership bits."""
         n = self.shape[0]
-        scaled = (points - self.origin) * (1.0 / self.cell)
-        ix, iy = scaled[:, 0].astype(np.int64), scaled[:, 1].astype(np.int64)  # truncation = floor on the grid
-        on_grid = (scaled[:, 0] >= 0) & (scaled[:, 1] >= 0) & (ix < n) & (iy < n)
-        cell_id = ix * n + iy
+        inv = 1.0 / self.cell
+        sx = (points[:, 0] - self.origin[0]) * inv
+        sy = (points[:, 1] - self.origin[1]) * inv
+        on_grid = (sx >= 0) & (sy >= 0) & (sx < n) & (sy < n)
+        # truncation is the floor on the grid; off-grid ids are replaced below
+        cell_id = sx.astype(np.int64) * n + sy.astype(np.int64)
         cell_id[~on_grid] = 0
         out = self.inside[cell_id]
         out[~on_grid] = 0

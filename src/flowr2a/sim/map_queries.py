@@ -74,15 +74,11 @@ class EgoAreas:
     corner_bits: np.ndarray  # (N, T, 4, W)
 
 
-def ego_areas(scene_map: SceneMap, corners: np.ndarray, centre: np.ndarray, rear: np.ndarray) -> EgoAreas:
-    """corners (N, T, 4, 2), centre and rear axle (N, T, 2) -> per-step flags."""
-    n, t = centre.shape[:2]
-    points = np.concatenate([corners.reshape(-1, 2), centre.reshape(-1, 2), rear.reshape(-1, 2)])
-    bits = scene_map.index.query(points)
-    words = bits.shape[-1]
-    corner_bits = bits[: n * t * 4].reshape(n, t, 4, words)
-    centre_bits = bits[n * t * 4 : n * t * 5].reshape(n, t, words)
-    rear_bits = bits[n * t * 5 :].reshape(n, t, words)
+def ego_areas(scene_map: SceneMap, points: np.ndarray) -> EgoAreas:
+    """points (N, T, 6, 2): the four corners FL, RL, RR, FR, the centre and the rear axle -> per-step flags."""
+    n, t = points.shape[:2]
+    bits = scene_map.index.query(points.reshape(-1, 2)).reshape(n, t, 6, -1)
+    corner_bits, centre_bits, rear_bits = bits[:, :, :4], bits[:, :, 4], bits[:, :, 5]
     lane_bits = corner_bits & scene_map.lanes
     touched = np.bitwise_or.reduce(lane_bits, axis=2)  # lanes holding at least one corner
     common = np.bitwise_and.reduce(lane_bits, axis=2)  # lanes holding all four corners

@@ -57,7 +57,7 @@ def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, cont
     """Every per-trajectory quantity before EP normalisation, for simulated states (N, 41, 11)."""
     n, t_count = states.shape[:2]
     pts = ego_points(states, config.vehicle)
-    areas = ego_areas(context["map"], pts["corners"], pts["centre"], pts["rear"])
+    areas = ego_areas(context["map"], pts["all"])
     tracks = context["tracks"]
     offsets = sorted(set(config.ttc_offsets) | set(config.ttc_time_offsets))
     contacts = find_contacts(states, pts["centre"], pts["forward"], tracks, offsets, config)

@@ -92,17 +92,24 @@ def lqr_commands(
     lateral = -(state[:, X] - x_r) * np.sin(h_r) + (state[:, Y] - y_r) * np.cos(h_r)
     heading_error = wrap_angle(state[:, HEADING] - h_r)
     steering = state[:, STEERING]
-    # Compose the N linearised steps A_j = [[1, a, 0], [0, 1, b], [0, 0, 1]] in closed form: Phi stays
-    # unit upper triangular, so only its three upper entries, Gamma (input response) and the drift move.
-    phi01 = phi02 = phi12 = 0.0
-    g0 = g1 = g2 = 0.0
-    d0 = d1 = 0.0
-    for j in range(horizon):
-        v_j = speed + j * dt * accel
-        a, b = v_j * dt, v_j * dt / wheelbase
-        phi02, phi01, phi12 = phi02 + a * phi12, phi01 + a, phi12 + b
-        g0, g1, g2 = g0 + a * g1, g1 + b * g2, g2 + dt
-        d0, d1 = d0 + a * d1, d1 - v_j * curvature[:, j] * dt
+    # Compose the N linearised steps A_j = [[1, a_j, 0], [0, 1, b_j], [0, 0, 1]] (a_j = v_j dt, b_j = a_j / L,
+    # v_j = v + j dt accel) in closed form: Phi stays unit upper triangular, and every entry of Phi, of the
+    # input response Gamma and of the drift is a (prefix) sum over the horizon -- cumulative sums over
+    # (P, N) arrays instead of N sequential 3x3 products.
+    j = np.arange(horizon)
+    v_j = speed[:, None] + (j * dt)[None] * accel[:, None]  # (P, N)
+    a = v_j * dt
+    b = a / wheelbase
+    before = lambda x: np.cumsum(x, axis=1) - x  # noqa: E731  (sum over i < j)
+    phi01, phi12 = a.sum(1), b.sum(1)
+    phi02 = (a * before(b)).sum(1)
+    g1_steps = b * (j * dt)[None]  # b_j times Gamma_2 before step j
+    g1 = g1_steps.sum(1)
+    g0 = (a * before(g1_steps)).sum(1)
+    g2 = horizon * dt
+    kick = -v_j * curvature * dt  # (P, N) curvature drift of the heading error
+    d1 = kick.sum(1)
+    d0 = (a * before(kick)).sum(1)
     free0 = lateral + phi01 * heading_error + phi02 * steering + d0
     free1 = wrap_angle(heading_error + phi12 * steering + d1)
     free2 = wrap_angle(steering)
