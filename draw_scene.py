@@ -41,8 +41,9 @@ def score_for_picture(scene: Scene, trajectories: np.ndarray) -> ScoreResult:
 def validate_config(cfg: DictConfig) -> WorldConfig:
     """Check the picture settings before any work; return the world config."""
     if cfg.metric not in SCALAR_METRICS:
-        raise ValueError(f"unknown metric {cfg.metric!r}; allowed (ScoreResult scalar fields): "
-                         f"{', '.join(SCALAR_METRICS)}")
+        raise ValueError(
+            f"unknown metric {cfg.metric!r}; allowed (ScoreResult scalar fields): {', '.join(SCALAR_METRICS)}"
+        )
     world = WorldConfig.from_dict(OmegaConf.to_container(cfg.world, resolve=True))
     frames = world.log.frames_per_log
     if not (isinstance(cfg.frame, int) and 0 <= cfg.frame < frames):
@@ -62,22 +63,37 @@ def make_picture(cfg: DictConfig) -> Path:
     # reference plan stands still, which makes EP (and so EPDMS) 1 for any safe, progressing trajectory.
     with_reference = importlib.util.find_spec("flowr2a.sim.reference_planner") is not None
     if not with_reference:
-        log.warning("flowr2a.sim.reference_planner is not available: EP is normalised against a standing-"
-                    "still reference plan")
-    scenes = generate_log(world, int(cfg.seed), str(cfg.split), int(cfg.log_index), with_reference=with_reference)
+        log.warning(
+            "flowr2a.sim.reference_planner is not available: EP is normalised against a standing-"
+            "still reference plan"
+        )
+    scenes = generate_log(
+        world, int(cfg.seed), str(cfg.split), int(cfg.log_index), with_reference=with_reference
+    )
     scene = scenes[int(cfg.frame)]
     speed = float(np.hypot(*scene.ego_state[3:5]))
     trajectories = motion_primitives(speed, int(cfg.num_trajectories), int(cfg.seed))
     result = score_for_picture(scene, trajectories)
     values = np.asarray(getattr(result, cfg.metric), dtype=np.float64)
     finite = values[np.isfinite(values)]
-    summary = (f"{cfg.metric}: mean {finite.mean():.2f}, best {finite.max():.2f}" if len(finite)
-               else f"{cfg.metric}: all NaN")
-    title = (f"{scene.scene_type} | {scene.log_token} frame {scene.frame_index} | "
-             f"v = {speed:.1f} m/s | command {DrivingCommand(scene.command).name}\n"
-             f"{len(trajectories)} motion primitives, {summary}")
-    ax = draw_scene(scene, trajectories=trajectories, values=values, metric_name=cfg.metric,
-                    extent=float(cfg.extent), title=title)
+    summary = (
+        f"{cfg.metric}: mean {finite.mean():.2f}, best {finite.max():.2f}"
+        if len(finite)
+        else f"{cfg.metric}: all NaN"
+    )
+    title = (
+        f"{scene.scene_type} | {scene.log_token} frame {scene.frame_index} | "
+        f"v = {speed:.1f} m/s | command {DrivingCommand(scene.command).name}\n"
+        f"{len(trajectories)} motion primitives, {summary}"
+    )
+    ax = draw_scene(
+        scene,
+        trajectories=trajectories,
+        values=values,
+        metric_name=cfg.metric,
+        extent=float(cfg.extent),
+        title=title,
+    )
     out = Path(to_absolute_path(str(cfg.out)))
     out.parent.mkdir(parents=True, exist_ok=True)
     ax.figure.savefig(out)

@@ -20,7 +20,13 @@ from flowr2a.sim.motion_primitives import motion_primitives
 from flowr2a.sim.scorer import score
 from flowr2a.world.config import WorldConfig
 from flowr2a.world.generator import generate_log
-from flowr2a.world.statistics import HARD, StatsConfig, constant_velocity_plan, failure_by_progress, scene_record
+from flowr2a.world.statistics import (
+    HARD,
+    StatsConfig,
+    constant_velocity_plan,
+    failure_by_progress,
+    scene_record,
+)
 
 
 def validate(cfg: DictConfig) -> tuple[WorldConfig, ScorerConfig, StatsConfig, Path]:
@@ -32,7 +38,9 @@ def validate(cfg: DictConfig) -> tuple[WorldConfig, ScorerConfig, StatsConfig, P
     if bad or not frames:
         raise ValueError(f"frames={frames}: each must be in 0 .. {world.log.frames_per_log - 1}")
     if cfg.num_logs < 1 or cfg.num_trajectories < 2:
-        raise ValueError(f"num_logs={cfg.num_logs} must be >= 1 and num_trajectories={cfg.num_trajectories} >= 2")
+        raise ValueError(
+            f"num_logs={cfg.num_logs} must be >= 1 and num_trajectories={cfg.num_trajectories} >= 2"
+        )
     out = Path(hydra.utils.to_absolute_path(cfg.out_dir))
     if out.exists() and any(out.iterdir()) and not cfg.overwrite:
         raise FileExistsError(f"{out} already holds results; choose another out_dir or pass overwrite=true")
@@ -45,9 +53,15 @@ def summarise(records: list[dict], stats: StatsConfig) -> dict:
         return {
             "scenes": len(rows),
             **{f"fail_{n}": float(np.mean([r[f"fail_{n}"] for r in rows])) for n in (*HARD, "any_hard")},
-            **{f"{n}_step_quartiles": np.percentile(s[s >= 0], [25, 50, 75]).tolist() if (s >= 0).any() else None
-               for n, s in steps.items()},
-            **{f"human_fail_{n}": float(np.mean([r[f"human_fail_{n}"] for r in rows])) for n in (*HARD, "lk")},
+            **{
+                f"{n}_step_quartiles": np.percentile(s[s >= 0], [25, 50, 75]).tolist()
+                if (s >= 0).any()
+                else None
+                for n, s in steps.items()
+            },
+            **{
+                f"human_fail_{n}": float(np.mean([r[f"human_fail_{n}"] for r in rows])) for n in (*HARD, "lk")
+            },
             "scenes_with_2plus_modes": float(np.mean([r["modes"] >= 2 for r in rows])),
             "mean_modes": float(np.mean([r["modes"] for r in rows])),
             "human_pdms": float(np.mean([r["human_pdms"] for r in rows])),
@@ -66,16 +80,32 @@ def summarise(records: list[dict], stats: StatsConfig) -> dict:
 
 def write_markdown(summary: dict, path: Path, command: str) -> None:
     keys = [k for k in summary if k != "hard_fail_by_progress_quantile"]
-    cols = ["scenes", *[f"fail_{n}" for n in (*HARD, "any_hard")], "scenes_with_2plus_modes", "mean_modes",
-            "human_pdms", "cv_pdms", "human_epdms", "cv_epdms"]
-    lines = [f"# World statistics\n\nProduced by `{command}`.\n", "| group | " + " | ".join(cols) + " |",
-             "|---" * (len(cols) + 1) + "|"]
+    cols = [
+        "scenes",
+        *[f"fail_{n}" for n in (*HARD, "any_hard")],
+        "scenes_with_2plus_modes",
+        "mean_modes",
+        "human_pdms",
+        "cv_pdms",
+        "human_epdms",
+        "cv_epdms",
+    ]
+    lines = [
+        f"# World statistics\n\nProduced by `{command}`.\n",
+        "| group | " + " | ".join(cols) + " |",
+        "|---" * (len(cols) + 1) + "|",
+    ]
     for k in keys:
         row = summary[k]
-        lines.append(f"| {k} | " + " | ".join(f"{row[c]:.3f}" if isinstance(row[c], float) else str(row[c])
-                                              for c in cols) + " |")
+        lines.append(
+            f"| {k} | "
+            + " | ".join(f"{row[c]:.3f}" if isinstance(row[c], float) else str(row[c]) for c in cols)
+            + " |"
+        )
     human_cols = [f"human_fail_{n}" for n in (*HARD, "lk")]
-    lines.append("\nShare of scenes where the logged human itself fails a rule (the human penalty filter's cases):\n")
+    lines.append(
+        "\nShare of scenes where the logged human itself fails a rule (the human penalty filter's cases):\n"
+    )
     lines.append("| group | " + " | ".join(human_cols) + " |")
     lines.append("|---" * (len(human_cols) + 1) + "|")
     for k in keys:
@@ -84,9 +114,13 @@ def write_markdown(summary: dict, path: Path, command: str) -> None:
     lines.append("| group | NC | TTC | DAC (0.5 s resolution) |\n|---|---|---|---|")
     for k in keys:
         row = summary[k]
-        lines.append(f"| {k} | {row['nc_step_quartiles']} | {row['ttc_step_quartiles']} | {row['dac_step_quartiles']} |")
+        lines.append(
+            f"| {k} | {row['nc_step_quartiles']} | {row['ttc_step_quartiles']} | {row['dac_step_quartiles']} |"
+        )
     quantiles = ", ".join(f"{v:.3f}" for v in summary["hard_fail_by_progress_quantile"])
-    lines.append(f"\nShare failing any hard constraint by within-scene progress quantile (low -> high): {quantiles}\n")
+    lines.append(
+        f"\nShare failing any hard constraint by within-scene progress quantile (low -> high): {quantiles}\n"
+    )
     path.write_text("\n".join(lines) + "\n")
 
 
@@ -100,16 +134,25 @@ def plot(records: list[dict], summary: dict, path: Path) -> None:
     for name in ("nc", "ttc", "dac"):
         s = np.concatenate([r["steps"][name] for r in records])
         axes[0].hist(s[s >= 0], bins=np.arange(0, 42, 2), histtype="step", linewidth=2, label=name.upper())
-    axes[0].set(title="first failing step of generic trajectories", xlabel="simulation step (0.1 s)", ylabel="count")
+    axes[0].set(
+        title="first failing step of generic trajectories", xlabel="simulation step (0.1 s)", ylabel="count"
+    )
     axes[0].legend()
     q = summary["hard_fail_by_progress_quantile"]
     axes[1].bar(np.arange(len(q)), q, color="tab:red")
-    axes[1].set(title="hard-constraint failures vs progress", xlabel="within-scene progress quantile (low -> high)",
-                ylabel="share failing NC/DAC/DDC/TLC/TTC", ylim=(0, 1))
+    axes[1].set(
+        title="hard-constraint failures vs progress",
+        xlabel="within-scene progress quantile (low -> high)",
+        ylabel="share failing NC/DAC/DDC/TLC/TTC",
+        ylim=(0, 1),
+    )
     modes = np.array([r["modes"] for r in records])
     axes[2].hist(modes, bins=np.arange(0, modes.max() + 2) - 0.5, color="tab:green")
-    axes[2].set(title="distinct good actions per scene", xlabel="modes (EPDMS >= threshold, endpoint clusters)",
-                ylabel="scenes")
+    axes[2].set(
+        title="distinct good actions per scene",
+        xlabel="modes (EPDMS >= threshold, endpoint clusters)",
+        ylabel="scenes",
+    )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -126,9 +169,16 @@ def main(cfg: DictConfig) -> None:
             for frame in cfg.frames:
                 scene = scenes[frame]
                 generic = motion_primitives(float(scene.ego_state[3]), int(cfg.num_trajectories), log_index)
-                records.append(scene_record(
-                    scene, generic, score(scene, generic, sim), score(scene, scene.human_future[None], sim),
-                    score(scene, constant_velocity_plan(scene)[None], sim), stats))
+                records.append(
+                    scene_record(
+                        scene,
+                        generic,
+                        score(scene, generic, sim),
+                        score(scene, scene.human_future[None], sim),
+                        score(scene, constant_velocity_plan(scene)[None], sim),
+                        stats,
+                    )
+                )
                 bar.update(1)
     summary = summarise(records, stats)
     out.mkdir(parents=True, exist_ok=True)

@@ -15,18 +15,16 @@ import os
 for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
     os.environ[_var] = "1"  # one core: set before numpy loads its BLAS
 
-import argparse  # noqa: E402
-import statistics  # noqa: E402
-import time  # noqa: E402
-import tracemalloc  # noqa: E402
+import argparse
+import statistics
+import time
+import tracemalloc
 
-import numpy as np  # noqa: E402
-
-from flowr2a.sim import scorer as batched  # noqa: E402
-from flowr2a.sim.motion_primitives import motion_primitives  # noqa: E402
-from flowr2a.sim.reference import score_reference  # noqa: E402
-from flowr2a.world.config import WorldConfig  # noqa: E402
-from flowr2a.world.generator import generate_log  # noqa: E402
+from flowr2a.sim import scorer as batched
+from flowr2a.sim.motion_primitives import motion_primitives
+from flowr2a.sim.reference import score_reference
+from flowr2a.world.config import WorldConfig
+from flowr2a.world.generator import generate_log
 
 SCENE_TYPES = ("straight", "curve", "intersection_4way", "intersection_t")
 
@@ -47,14 +45,16 @@ def time_call(fn, *args):
 
 
 def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     parser.add_argument("--trajectories", type=int, default=8192)
     parser.add_argument("--reference-subset", type=int, default=48)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--seed", type=int, default=0)
     args = parser.parse_args()
     if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     print(f"one core, {args.trajectories} trajectories per scene, reference on {args.reference_subset}")
     header = f"{'scene':<18} {'cold s':>7} {'warm s':>7} {'batched traj/s':>15} {'reference traj/s':>17} {'ratio':>7} {'peak MiB':>9}"
     print(header)
@@ -63,7 +63,9 @@ def main() -> None:
         trajectories = motion_primitives(float(scene.ego_state[3]), args.trajectories, args.seed)
         batched._CACHE.clear()
         cold, _ = time_call(batched.score, scene, trajectories)
-        warm = statistics.median(time_call(batched.score, scene, trajectories)[0] for _ in range(args.repeats))
+        warm = statistics.median(
+            time_call(batched.score, scene, trajectories)[0] for _ in range(args.repeats)
+        )
         tracemalloc.start()
         batched.score(scene, trajectories)
         peak = tracemalloc.get_traced_memory()[1] / 2**20
@@ -72,8 +74,10 @@ def main() -> None:
         ref_time, _ = time_call(score_reference, scene, subset)
         batched_rate = args.trajectories / warm
         reference_rate = len(subset) / ref_time
-        print(f"{name:<18} {cold:7.2f} {warm:7.2f} {batched_rate:15.0f} {reference_rate:17.1f} "
-              f"{batched_rate / reference_rate:7.0f} {peak:9.0f}")
+        print(
+            f"{name:<18} {cold:7.2f} {warm:7.2f} {batched_rate:15.0f} {reference_rate:17.1f} "
+            f"{batched_rate / reference_rate:7.0f} {peak:9.0f}"
+        )
 
 
 if __name__ == "__main__":

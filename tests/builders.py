@@ -24,8 +24,10 @@ def rect(x0, x1, y0, y1):
 def road_map(extra=(), lanes=None) -> RoadMap:
     """extra: (id, MapLayer, ring, on_route) polygons added to the straight road."""
     lanes = lanes or [("lane_right", rect(-60, 200, -7, -3.5)), ("lane_left", rect(-60, 200, -3.5, 0))]
-    polygons = [("rb_forward", MapLayer.ROADBLOCK, rect(-60, 200, -7, 0), False),
-                ("rb_oncoming", MapLayer.ROADBLOCK, rect(-60, 200, 0, 3.5), False)]
+    polygons = [
+        ("rb_forward", MapLayer.ROADBLOCK, rect(-60, 200, -7, 0), False),
+        ("rb_oncoming", MapLayer.ROADBLOCK, rect(-60, 200, 0, 3.5), False),
+    ]
     polygons += [(name, MapLayer.LANE, ring, True) for name, ring in lanes]
     polygons += [("lane_oncoming", MapLayer.LANE, rect(-60, 200, 0, 3.5), False)]
     polygons += list(extra)
@@ -64,8 +66,18 @@ def straight_plan(speed: float, y: float = 0.0, accel: float = 0.0, num: int = 4
     return np.stack([x, np.full(num, y), np.zeros(num)], axis=-1)
 
 
-def make_scene(objects=(), ego_speed=10.0, ego_y=EGO_Y, ego_accel=0.0, extra=(), lanes=None, red=None,
-               reference=None, human=None, history_accel=0.0) -> Scene:
+def make_scene(
+    objects=(),
+    ego_speed=10.0,
+    ego_y=EGO_Y,
+    ego_accel=0.0,
+    extra=(),
+    lanes=None,
+    red=None,
+    reference=None,
+    human=None,
+    history_accel=0.0,
+) -> Scene:
     """objects: dicts with 'type' and 'states' (STEPS, 5) plus optional 'length', 'width', 'valid'."""
     rmap = road_map(extra, lanes)
     k = len(objects)

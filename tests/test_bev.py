@@ -74,7 +74,9 @@ def test_world_config_yaml_matches_dataclass_defaults():
     assert app.validate_config(cfg) == WorldConfig()
     world = OmegaConf.to_container(cfg.world)
     for section in dataclasses.fields(WorldConfig):
-        assert set(world[section.name]) == {f.name for f in dataclasses.fields(getattr(WorldConfig(), section.name))}
+        assert set(world[section.name]) == {
+            f.name for f in dataclasses.fields(getattr(WorldConfig(), section.name))
+        }
 
 
 def test_motion_primitives_shape_determinism_and_start():

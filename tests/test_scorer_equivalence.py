@@ -44,9 +44,13 @@ def assert_same(scene, batched, reference):
             np.testing.assert_allclose(a, b, atol=1e-5, err_msg=f"{name} in scene {scene.token}")
         else:
             np.testing.assert_array_equal(a, b, err_msg=f"{name} in scene {scene.token}")
-    np.testing.assert_allclose(batched.ttc_time, reference.ttc_time, atol=1e-9, err_msg=f"ttc_time in {scene.token}")
+    np.testing.assert_allclose(
+        batched.ttc_time, reference.ttc_time, atol=1e-9, err_msg=f"ttc_time in {scene.token}"
+    )
     np.testing.assert_array_equal(batched.ego_area, reference.ego_area, err_msg=f"ego_area in {scene.token}")
-    np.testing.assert_allclose(batched.states, reference.states, atol=1e-6, err_msg=f"states in {scene.token}")
+    np.testing.assert_allclose(
+        batched.states, reference.states, atol=1e-6, err_msg=f"states in {scene.token}"
+    )
 
 
 def _check(scenes, num):

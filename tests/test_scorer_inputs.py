@@ -17,14 +17,17 @@ SCORERS = [score, score_reference]
 
 
 @pytest.mark.parametrize("scorer", SCORERS)
-@pytest.mark.parametrize("bad, message", [
-    (np.full((2, 8, 3), np.nan), "NaN or infinite"),
-    (np.full((2, 8, 3), np.inf), "NaN or infinite"),
-    (np.zeros((2, 7, 3)), "8|40|\\(P, T, 3\\)"),
-    (np.zeros((8, 3)), "batch|\\(P, T, 3\\)|shape"),
-    (np.zeros((0, 8, 3)), "empty"),
-    (np.full((1, 8, 3), "a"), "numeric|dtype|could not convert"),
-])
+@pytest.mark.parametrize(
+    "bad, message",
+    [
+        (np.full((2, 8, 3), np.nan), "NaN or infinite"),
+        (np.full((2, 8, 3), np.inf), "NaN or infinite"),
+        (np.zeros((2, 7, 3)), "8|40|\\(P, T, 3\\)"),
+        (np.zeros((8, 3)), "batch|\\(P, T, 3\\)|shape"),
+        (np.zeros((0, 8, 3)), "empty"),
+        (np.full((1, 8, 3), "a"), "numeric|dtype|could not convert"),
+    ],
+)
 def test_bad_trajectories(scorer, bad, message):
     with pytest.raises(ValueError, match=message):
         scorer(make_scene(), bad)
@@ -33,10 +36,16 @@ def test_bad_trajectories(scorer, bad, message):
 def test_a_scene_without_drivable_area_or_route_is_rejected():
     scene = make_scene()
     rm = scene.road_map
-    no_drivable = dataclasses.replace(rm, polygon_layers=np.where(
-        rm.polygon_layers == MapLayer.ROADBLOCK, MapLayer.CROSSWALK, rm.polygon_layers).astype(np.int8))
+    no_drivable = dataclasses.replace(
+        rm,
+        polygon_layers=np.where(
+            rm.polygon_layers == MapLayer.ROADBLOCK, MapLayer.CROSSWALK, rm.polygon_layers
+        ).astype(np.int8),
+    )
     with pytest.raises(ValueError, match="no drivable area"):
-        score(dataclasses.replace(scene, road_map=no_drivable, token="no_drivable"), straight_plan(10.0)[None])
+        score(
+            dataclasses.replace(scene, road_map=no_drivable, token="no_drivable"), straight_plan(10.0)[None]
+        )
     no_route = dataclasses.replace(rm, route_centerline=np.zeros((1, 2)))
     with pytest.raises(ValueError, match="no route"):
         score(dataclasses.replace(scene, road_map=no_route, token="no_route"), straight_plan(10.0)[None])

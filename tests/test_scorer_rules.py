@@ -14,8 +14,11 @@ from flowr2a.sim.scorer import lane_keeping, score
 from flowr2a.world.road_map import MapLayer
 
 SCORERS = {"batched": score, "reference": score_reference}
-KERB_LANES = [("lane_right", rect(-60, 200, -6, -3.5)), ("lane_left", rect(-60, 200, -3.5, 0)),
-              ("lane_kerb", rect(-60, 200, -7, -6))]
+KERB_LANES = [
+    ("lane_right", rect(-60, 200, -6, -3.5)),
+    ("lane_left", rect(-60, 200, -3.5, 0)),
+    ("lane_kerb", rect(-60, 200, -7, -6)),
+]
 
 
 @pytest.fixture(params=sorted(SCORERS))
@@ -29,7 +32,9 @@ def one(result, name):
 
 def test_rear_end_is_at_fault(scorer):
     lead = {"type": VEHICLE, "states": constant_velocity(25.0, EGO_Y, vx=3.0)}
-    braking_human = straight_plan(10.0, accel=-3.0)  # (a human who crashes too would be forgiven by the filter)
+    braking_human = straight_plan(
+        10.0, accel=-3.0
+    )  # (a human who crashes too would be forgiven by the filter)
     r = scorer(make_scene([lead], human=braking_human), straight_plan(10.0)[None])
     # front bumper 10 t + 4.049 meets the lead's rear 22.75 + 3 t at t = 2.67 s -> step 27
     assert one(r, "nc") == 0.0 and int(r.collision_step[0]) == 27
@@ -110,20 +115,27 @@ def test_oncoming_progress_thresholds_and_intersection_exemption(scorer, speed, 
     assert one(r, "ddc") == 1.0 and one(r, "ddc_v1") == ddc
 
 
-@pytest.mark.parametrize("red_steps, on_route, tlc", [(slice(0, 61), True, 0.0), (slice(0, 21), True, 1.0),
-                                                       (slice(0, 61), False, 1.0)])
+@pytest.mark.parametrize(
+    "red_steps, on_route, tlc",
+    [(slice(0, 61), True, 0.0), (slice(0, 21), True, 1.0), (slice(0, 61), False, 1.0)],
+)
 def test_red_light(scorer, red_steps, on_route, tlc):
     connector = [("conn_red", MapLayer.LANE_CONNECTOR, rect(30, 34, -7, -3.5), on_route)]
     r = scorer(make_scene(extra=connector, red={"conn_red": red_steps}), straight_plan(10.0)[None])
     assert one(r, "tlc") == tlc and one(r, "nc") == 1.0  # red lights are no obstacles for NC
 
 
-@pytest.mark.parametrize("offset, junction_end, lk", [(0.6, None, 0.0), (0.4, None, 1.0),
-                                                      (0.6, 31.9, 0.0), (0.6, 32.9, 1.0)])
+@pytest.mark.parametrize(
+    "offset, junction_end, lk", [(0.6, None, 0.0), (0.4, None, 1.0), (0.6, 31.9, 0.0), (0.6, 32.9, 1.0)]
+)
 def test_lane_keeping_counter_and_intersection_skip(scorer, offset, junction_end, lk):
     # centre x = 10 t + 1.461: [11, 31.9] covers steps 10..30 (10 + 10 steps off the line remain: fail),
     # [11, 32.9] covers 10..31 (10 + 9 remain: pass) -- intersection steps neither count nor reset.
-    extra = [] if junction_end is None else [("junction", MapLayer.INTERSECTION, rect(11, junction_end, -7, 3.5), False)]
+    extra = (
+        []
+        if junction_end is None
+        else [("junction", MapLayer.INTERSECTION, rect(11, junction_end, -7, 3.5), False)]
+    )
     r = scorer(make_scene(ego_y=EGO_Y + offset, extra=extra), straight_plan(10.0)[None])
     assert one(r, "lk") == lk
 
@@ -142,7 +154,9 @@ def test_comfort_bounds(scorer):
     t = np.arange(1, 41) * 0.1
     heading = 0.15 * 10 * t  # curvature 0.15 at 10 m/s: yaw rate 1.5 rad/s > 0.95
     sharp = np.stack([np.sin(heading) / 0.15, (1 - np.cos(heading)) / 0.15, heading], -1)
-    plans = np.stack([straight_plan(10.0), straight_plan(10.0, accel=-1.5), sharp, straight_plan(10.0, accel=-5.0)])
+    plans = np.stack(
+        [straight_plan(10.0), straight_plan(10.0, accel=-1.5), sharp, straight_plan(10.0, accel=-5.0)]
+    )
     r = scorer(make_scene(), plans)
     assert r.c[:3].tolist() == [1.0, 1.0, 0.0]
     assert r.hc.tolist() == [1.0, 1.0, 0.0, 0.0]  # -5 m/s^2 breaks the -4.05 bound of HC's filters

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import shapely
@@ -40,7 +42,9 @@ def test_frames_are_consecutive_half_seconds_of_one_log(logs):
         for before, after in zip(frames, frames[1:]):
             assert after.previous_token == before.token and after.log_token == before.log_token
             # the ego state 0.5 s later is the logged human pose at 0.5 s
-            np.testing.assert_allclose(before.poses_to_global(before.human_future[4])[:2], after.ego_state[:2], atol=1e-6)
+            np.testing.assert_allclose(
+                before.poses_to_global(before.human_future[4])[:2], after.ego_state[:2], atol=1e-6
+            )
 
 
 def test_scene_contents_are_well_formed(logs):
@@ -70,8 +74,14 @@ def test_no_object_overlaps_the_ego_at_t0(logs):
             k = len(s.object_track_ids)
             h = s.ego_state[2]
             centre = s.ego_state[:2] + 1.461 * np.array([np.cos(h), np.sin(h)])
-            overlap = rectangles_intersect(np.repeat(centre[None], k, 0), np.full(k, h), np.repeat([[2.588, 1.1485]], k, 0),
-                                           s.object_states[0, :, :2], s.object_states[0, :, 2], 0.5 * s.object_sizes[:, :2])
+            overlap = rectangles_intersect(
+                np.repeat(centre[None], k, 0),
+                np.full(k, h),
+                np.repeat([[2.588, 1.1485]], k, 0),
+                s.object_states[0, :, :2],
+                s.object_states[0, :, 2],
+                0.5 * s.object_sizes[:, :2],
+            )
             assert not overlap.any(), [s.object_track_ids[i] for i in np.flatnonzero(overlap)]
 
 
@@ -101,5 +111,6 @@ def test_conf_files_match_the_dataclass_defaults():
 
     from flowr2a.sim.config import ScorerConfig
 
-    assert WorldConfig.from_dict(yaml.safe_load(open("conf/world/default.yaml"))) == WorldConfig()
-    assert ScorerConfig.from_dict(yaml.safe_load(open("conf/sim/navsim.yaml"))) == ScorerConfig()
+    root = Path(__file__).resolve().parents[1] / "conf"
+    assert WorldConfig.from_dict(yaml.safe_load((root / "world/default.yaml").read_text())) == WorldConfig()
+    assert ScorerConfig.from_dict(yaml.safe_load((root / "sim/navsim.yaml").read_text())) == ScorerConfig()

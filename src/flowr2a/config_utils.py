@@ -32,8 +32,13 @@ def from_dict(cls: type, data: Any, path: str):
         if typing.get_origin(hint) is tuple:
             value = tuple(value)
             args = typing.get_args(hint)
-            if len(args) == 2 and args[1] is not Ellipsis and len(value) == 2 and all(
-                    isinstance(v, (int, float)) for v in value) and value[0] > value[1]:
+            if (
+                len(args) == 2
+                and args[1] is not Ellipsis
+                and len(value) == 2
+                and all(isinstance(v, (int, float)) for v in value)
+                and value[0] > value[1]
+            ):
                 raise ValueError(f"{where}={list(value)} is an empty range (low > high)")
         elif typing.get_origin(hint) is dict or hint is dict:
             value = dict(value)

@@ -9,7 +9,9 @@ from flowr2a.sim.config import ScorerConfig
 FILTERED_V2 = ("nc", "dac", "ddc", "tlc", "ep", "ttc", "lk", "hc")
 
 
-def normalise_progress(progress: np.ndarray, multiplier: np.ndarray, threshold: float, v1: bool) -> np.ndarray:
+def normalise_progress(
+    progress: np.ndarray, multiplier: np.ndarray, threshold: float, v1: bool
+) -> np.ndarray:
     """EP of every row of a batch scored together, against the batch's best admissible progress."""
     masked = progress * multiplier
     best = masked.max()
@@ -18,12 +20,18 @@ def normalise_progress(progress: np.ndarray, multiplier: np.ndarray, threshold: 
     return np.where(multiplier == 0.0, 0.0, 1.0) if v1 else np.ones_like(progress)
 
 
-def ego_progress(progress, multiplier, reference_progress, reference_multiplier, config: ScorerConfig, v1: bool):
+def ego_progress(
+    progress, multiplier, reference_progress, reference_multiplier, config: ScorerConfig, v1: bool
+):
     """(P,) EP for the scored trajectories; the reference plan joins every normalisation."""
     threshold = config.progress_distance_threshold
     if config.ep_normalisation == "batch":
-        both = normalise_progress(np.append(reference_progress, progress),
-                                  np.append(reference_multiplier, multiplier), threshold, v1)
+        both = normalise_progress(
+            np.append(reference_progress, progress),
+            np.append(reference_multiplier, multiplier),
+            threshold,
+            v1,
+        )
         return both[1:]
     # Pairwise [reference, trajectory] batches, as the official evaluation scores one agent at a time.
     best = np.maximum(progress * multiplier, reference_progress * reference_multiplier)
@@ -43,7 +51,9 @@ def safety_masked_progress(ep: np.ndarray, nc: np.ndarray, ttc: np.ndarray) -> n
 
 def pdms(m: dict, config: ScorerConfig) -> np.ndarray:
     w_ep, w_ttc, w_c = config.pdms_weights
-    return m["nc"] * m["dac"] * (w_ep * m["ep_v1"] + w_ttc * m["ttc_v1"] + w_c * m["c"]) / (w_ep + w_ttc + w_c)
+    return (
+        m["nc"] * m["dac"] * (w_ep * m["ep_v1"] + w_ttc * m["ttc_v1"] + w_c * m["c"]) / (w_ep + w_ttc + w_c)
+    )
 
 
 def epdms(m: dict, config: ScorerConfig, with_ec: bool = True) -> np.ndarray:
@@ -53,8 +63,11 @@ def epdms(m: dict, config: ScorerConfig, with_ec: bool = True) -> np.ndarray:
     base = w_ep * m["ep"] + w_ttc * m["ttc"] + w_lk * m["lk"] + w_hc * m["hc"]
     ec = m["ec"]
     defined = ~np.isnan(ec) & with_ec
-    weighted = np.where(defined, (base + w_ec * np.nan_to_num(ec)) / (w_ep + w_ttc + w_lk + w_hc + w_ec),
-                        base / (w_ep + w_ttc + w_lk + w_hc))
+    weighted = np.where(
+        defined,
+        (base + w_ec * np.nan_to_num(ec)) / (w_ep + w_ttc + w_lk + w_hc + w_ec),
+        base / (w_ep + w_ttc + w_lk + w_hc),
+    )
     return gate * weighted
 
 

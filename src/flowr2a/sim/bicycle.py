@@ -7,12 +7,26 @@ import numpy as np
 from flowr2a.sim.config import TrackerConfig
 from flowr2a.sim.interpolation import wrap_angle
 from flowr2a.sim.state import (
-    AX, AY, HEADING, STATE_SIZE, STEERING, STEERING_RATE, VX, VY, X, Y, YAW_ACCEL, YAW_RATE,
+    AX,
+    AY,
+    HEADING,
+    STATE_SIZE,
+    STEERING,
+    STEERING_RATE,
+    VX,
+    VY,
+    YAW_ACCEL,
+    YAW_RATE,
+    X,
+    Y,
 )
 
 
 def bicycle_step(
-    state: np.ndarray, accel_cmd: np.ndarray, steering_rate_cmd: np.ndarray, cfg: TrackerConfig,
+    state: np.ndarray,
+    accel_cmd: np.ndarray,
+    steering_rate_cmd: np.ndarray,
+    cfg: TrackerConfig,
     wheelbase: float,
 ) -> np.ndarray:
     """(P, 11) state and (P,) commands -> (P, 11) state one step later. Derivatives use the old state."""

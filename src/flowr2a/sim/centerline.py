@@ -40,7 +40,9 @@ class Centerline:
         length2 = (ab**2).sum(-1)
         u = np.clip(((points[:, None] - a) * ab).sum(-1) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
         closest = a + u[..., None] * ab
-        return np.linalg.norm(points[:, None] - closest, axis=-1), self.cumulative[segments] + u * self.length[segments]
+        return np.linalg.norm(points[:, None] - closest, axis=-1), self.cumulative[
+            segments
+        ] + u * self.length[segments]
 
     def farther_than(self, points: np.ndarray, threshold: float) -> np.ndarray:
         """(N, 2) -> (N,) distance to the polyline > threshold, exactly, without the full search.
@@ -95,7 +97,9 @@ class DeviationGrid:
         self.origin = pts.min(0) - band - cell
         self.shape = np.ceil((pts.max(0) + band + cell - self.origin) / cell).astype(int) + 1
         reach = int(np.ceil(band / cell))
-        offsets = np.stack(np.meshgrid(np.arange(-reach, reach + 1), np.arange(-reach, reach + 1)), -1).reshape(-1, 2)
+        offsets = np.stack(
+            np.meshgrid(np.arange(-reach, reach + 1), np.arange(-reach, reach + 1)), -1
+        ).reshape(-1, 2)
         base = np.floor((pts - self.origin) / cell).astype(int)
         marked = np.zeros(tuple(self.shape), dtype=bool)
         for dx, dy in offsets:  # the grid spans the line plus the band, so no index leaves it
@@ -106,7 +110,8 @@ class DeviationGrid:
         # 0: far, 1: near, 2: decide per point.
         self.state = np.zeros(tuple(self.shape), dtype=np.int8)
         self.state[cells[:, 0], cells[:, 1]] = np.where(
-            distance < threshold - half_diagonal, 1, np.where(distance > threshold + half_diagonal, 0, 2))
+            distance < threshold - half_diagonal, 1, np.where(distance > threshold + half_diagonal, 0, 2)
+        )
         # A band cell must not be claimed far by a neighbour's distance: unmarked cells are > band - cell away.
         assert band - cell > threshold + half_diagonal
 

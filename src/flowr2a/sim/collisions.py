@@ -31,23 +31,35 @@ class Tracks:
     collision_value: np.ndarray  # (K,) NC value of an at-fault hit: 0 agents, 0.5 static objects
 
     @classmethod
-    def from_scene(cls, scene: Scene, initial: np.ndarray, config: ScorerConfig) -> "Tracks":
+    def from_scene(cls, scene: Scene, initial: np.ndarray, config: ScorerConfig) -> Tracks:
         states, valid = scene.object_states, scene.object_valid.copy()
         half = 0.5 * scene.object_sizes[:, :2]
         k = len(scene.object_track_ids)
         vehicle = config.vehicle
-        ego_centre = initial[:2] + vehicle.rear_axle_to_center * np.array([np.cos(initial[2]), np.sin(initial[2])])
-        overlap = rectangles_intersect(
-            np.repeat(ego_centre[None], k, 0), np.full(k, initial[2]),
-            np.repeat([[vehicle.half_length, 0.5 * vehicle.width]], k, 0),
-            states[0, :, :2], states[0, :, 2], half) & valid[0]
+        ego_centre = initial[:2] + vehicle.rear_axle_to_center * np.array(
+            [np.cos(initial[2]), np.sin(initial[2])]
+        )
+        overlap = (
+            rectangles_intersect(
+                np.repeat(ego_centre[None], k, 0),
+                np.full(k, initial[2]),
+                np.repeat([[vehicle.half_length, 0.5 * vehicle.width]], k, 0),
+                states[0, :, :2],
+                states[0, :, 2],
+                half,
+            )
+            & valid[0]
+        )
         valid[:, overlap] = False
         first = np.where(valid.any(0), valid.argmax(0), 0)  # first step each track is seen
         identity = states[first, np.arange(k)]
         is_agent = np.isin(scene.object_types, [int(t) for t in AGENT_TYPES])
         speed = np.hypot(identity[:, 3], identity[:, 4])
         return cls(
-            centre=states[:, :, :2], heading=states[:, :, 2], half_extent=half, valid=valid,
+            centre=states[:, :, :2],
+            heading=states[:, :, 2],
+            half_extent=half,
+            valid=valid,
             stopped=~is_agent | (speed <= config.stopped_speed_threshold),
             collision_value=np.where(is_agent, 0.0, 0.5),
         )
@@ -66,7 +78,7 @@ class Contacts:
 
 def find_contacts(states, centre, forward, tracks: Tracks, offsets, config: ScorerConfig) -> Contacts:
     """states (N, T, 11), centre / forward (N, T, 2): contacts for t = 0..T-1 at every offset."""
-    n, t_count = states.shape[:2]
+    t_count = states.shape[1]
     dt = config.tracker.dt
     reach = max(offsets)
     steps_total = tracks.centre.shape[0]
@@ -77,7 +89,9 @@ def find_contacts(states, centre, forward, tracks: Tracks, offsets, config: Scor
     window = np.arange(t_count)[:, None] + np.arange(reach + 1)[None]  # (T, R)
     inside = window < steps_total
     window = np.minimum(window, steps_total - 1)
-    pos = np.where((tracks.valid[window] & inside[..., None])[..., None], tracks.centre[window], np.nan)  # (T,R,K,2)
+    pos = np.where(
+        (tracks.valid[window] & inside[..., None])[..., None], tracks.centre[window], np.nan
+    )  # (T,R,K,2)
     with warnings.catch_warnings():  # all-NaN windows: the track is not seen there
         warnings.simplefilter("ignore", RuntimeWarning)
         lo, hi = np.nanmin(pos, axis=1), np.nanmax(pos, axis=1)  # (T, K, 2)
@@ -93,7 +107,9 @@ def find_contacts(states, centre, forward, tracks: Tracks, offsets, config: Scor
     ego_y = (centre[..., 1] - origin[1] + shift * forward[..., 1]).astype(np.float32)
     track_x = (track_centre[..., 0] - origin[0]).astype(np.float32)
     track_y = (track_centre[..., 1] - origin[1]).astype(np.float32)
-    reach_sum = ((ego_radius + 0.01 + shift).astype(np.float32)[..., None] + track_radius.astype(np.float32)[None]) ** 2
+    reach_sum = (
+        (ego_radius + 0.01 + shift).astype(np.float32)[..., None] + track_radius.astype(np.float32)[None]
+    ) ** 2
     gap_x = ego_x[..., None] - track_x[None]  # (N, T, K)
     gap_y = ego_y[..., None] - track_y[None]
     gap_x *= gap_x
@@ -113,8 +129,13 @@ def find_contacts(states, centre, forward, tracks: Tracks, offsets, config: Scor
         ok &= ((moved - other) ** 2).sum(-1) <= (ego_radius + track_circle) ** 2
         idx = np.flatnonzero(ok)
         hit[idx, o] = rectangles_intersect(
-            moved[idx], cand_heading[idx], np.broadcast_to(extent, (len(idx), 2)),
-            other[idx], tracks.heading[target[idx], track[idx]], tracks.half_extent[track[idx]])
+            moved[idx],
+            cand_heading[idx],
+            np.broadcast_to(extent, (len(idx), 2)),
+            other[idx],
+            tracks.heading[target[idx], track[idx]],
+            tracks.half_extent[track[idx]],
+        )
     return Contacts(traj, step, track, hit, tuple(offsets))
 
 
@@ -126,12 +147,19 @@ def no_at_fault_collisions(contacts: Contacts, states, pts, areas, tracks: Track
     speed = np.hypot(states[tr, st, VX], states[tr, st, VY])
     ego_stopped = speed <= config.stopped_speed_threshold
     track_centre = tracks.centre[st, tk]
-    behind = relative_angle(pts["rear"][tr, st], pts["forward"][tr, st], track_centre) > np.deg2rad(config.behind_angle_deg)
+    behind = relative_angle(pts["rear"][tr, st], pts["forward"][tr, st], track_centre) > np.deg2rad(
+        config.behind_angle_deg
+    )
     vehicle = config.vehicle
     bumper = pts["centre"][tr, st] + vehicle.half_length * pts["forward"][tr, st]
     front = rectangles_intersect(
-        bumper, states[tr, st, HEADING], np.broadcast_to([0.0, 0.5 * vehicle.width], (len(sel), 2)),
-        track_centre, tracks.heading[st, tk], tracks.half_extent[tk])
+        bumper,
+        states[tr, st, HEADING],
+        np.broadcast_to([0.0, 0.5 * vehicle.width], (len(sel), 2)),
+        track_centre,
+        tracks.heading[st, tk],
+        tracks.half_extent[tk],
+    )
     lateral_at_fault = areas.multiple_lanes[tr, st] | areas.non_drivable[tr, st]
     at_fault = ~ego_stopped & (tracks.stopped[tk] | (~behind & (front | lateral_at_fault)))
     first_innocent = _first_event(n, tracks.stopped.shape[0], tr[~at_fault], tk[~at_fault], st[~at_fault])
@@ -150,8 +178,17 @@ class TTCEvents:
     offset: np.ndarray  # in steps
 
 
-def ttc_violations(contacts: Contacts, offsets, first_step: int, last_step: int, states, pts, areas,
-                   tracks: Tracks, config: ScorerConfig) -> TTCEvents:
+def ttc_violations(
+    contacts: Contacts,
+    offsets,
+    first_step: int,
+    last_step: int,
+    states,
+    pts,
+    areas,
+    tracks: Tracks,
+    config: ScorerConfig,
+) -> TTCEvents:
     """Counted TTC violations for steps first_step..last_step with the given projection offsets."""
     n = states.shape[0]
     rows, cols = [], []
@@ -169,10 +206,14 @@ def ttc_violations(contacts: Contacts, offsets, first_step: int, last_step: int,
     angle = relative_angle(pts["rear"][tr, st], pts["forward"][tr, st], target)
     ahead = angle < np.deg2rad(config.ahead_angle_deg)
     behind = angle > np.deg2rad(config.behind_angle_deg)
-    risky_area = areas.multiple_lanes[tr, st] | areas.non_drivable[tr, st] | areas.rear_in_intersection[tr, st]
+    risky_area = (
+        areas.multiple_lanes[tr, st] | areas.non_drivable[tr, st] | areas.rear_in_intersection[tr, st]
+    )
     violation = ahead | (risky_area & ~behind)
     order = (st - first_step) * len(offsets) + np.searchsorted(np.asarray(offsets), offset)
-    first_harmless = _first_event(n, tracks.stopped.shape[0], tr[~violation], tk[~violation], order[~violation])
+    first_harmless = _first_event(
+        n, tracks.stopped.shape[0], tr[~violation], tk[~violation], order[~violation]
+    )
     counted = violation & (order < first_harmless[tr, tk])
     return TTCEvents(tr[counted], st[counted], offset[counted])
 

@@ -36,8 +36,9 @@ def _within(values: np.ndarray, low: float, high: float) -> np.ndarray:
     return ((values > low) & (values < high)).all(axis=1)
 
 
-def comfort_checks(states: np.ndarray, bounds: ComfortBounds, rear_axle_to_center: float, v1: bool,
-                   dt: float = 0.1) -> np.ndarray:
+def comfort_checks(
+    states: np.ndarray, bounds: ComfortBounds, rear_axle_to_center: float, v1: bool, dt: float = 0.1
+) -> np.ndarray:
     """(N, T, 11) states -> (N,) all six comfort checks pass (v1: C; v2 on history + sim: HC)."""
     length = states.shape[1]
     d = bounds.decimals
@@ -50,7 +51,9 @@ def comfort_checks(states: np.ndarray, bounds: ComfortBounds, rear_axle_to_cente
     lon_acc = np.round(_filter(lon, accel_window, bounds.accel_poly_order), d)
     lat_acc = np.round(_filter(lat, accel_window, bounds.accel_poly_order), d)
     jerk_window = length if v1 else bounds.jerk_window
-    magnitude = np.round(_filter(np.hypot(states[..., AX], states[..., AY]), bounds.accel_window, bounds.accel_poly_order), d)
+    magnitude = np.round(
+        _filter(np.hypot(states[..., AX], states[..., AY]), bounds.accel_window, bounds.accel_poly_order), d
+    )
     jerk = np.round(_filter(magnitude, jerk_window, bounds.jerk_poly_order, 1, dt), d)
     lon_smooth = np.round(_filter(lon, bounds.accel_window, bounds.accel_poly_order), d)
     lon_jerk = np.round(_filter(lon_smooth, jerk_window, bounds.jerk_poly_order, 1, dt), d)
@@ -84,7 +87,9 @@ def history_states(ego_history: np.ndarray, dt: float = 0.1) -> np.ndarray:
 def history_comfort(states: np.ndarray, ego_history: np.ndarray, config: ScorerConfig) -> np.ndarray:
     history = history_states(ego_history, config.tracker.dt)
     padded = np.concatenate([np.broadcast_to(history, (len(states), *history.shape)), states], axis=1)
-    return comfort_checks(padded, config.comfort, config.vehicle.rear_axle_to_center, v1=False, dt=config.tracker.dt)
+    return comfort_checks(
+        padded, config.comfort, config.vehicle.rear_axle_to_center, v1=False, dt=config.tracker.dt
+    )
 
 
 def extended_comfort(states: np.ndarray, previous: np.ndarray, config: ScorerConfig) -> np.ndarray:
@@ -95,7 +100,9 @@ def extended_comfort(states: np.ndarray, previous: np.ndarray, config: ScorerCon
     current, earlier = states[:, :overlap], previous[:, shift:]
 
     def features(x):
-        magnitude = np.round(_filter(np.hypot(x[..., AX], x[..., AY]), b.accel_window, b.accel_poly_order), b.decimals)
+        magnitude = np.round(
+            _filter(np.hypot(x[..., AX], x[..., AY]), b.accel_window, b.accel_poly_order), b.decimals
+        )
         jerk = np.round(_filter(magnitude, b.jerk_window, b.jerk_poly_order, 1, dt), b.decimals)
         heading = _unwrap(x[..., HEADING])
         yaw_rate = np.round(_filter(heading, b.yaw_window, b.yaw_rate_poly_order, 1, dt), b.decimals)

@@ -107,7 +107,7 @@ class ScorerConfig:
             raise ValueError(f"ep_normalisation={self.ep_normalisation!r}; allowed: 'pairwise', 'batch'")
 
     @classmethod
-    def from_dict(cls, data: dict | None) -> "ScorerConfig":
+    def from_dict(cls, data: dict | None) -> ScorerConfig:
         """Build from a plain (Hydra) mapping, e.g. `conf/sim/navsim.yaml`; unknown keys are errors."""
         return from_dict(cls, data, "sim")
 
@@ -117,4 +117,6 @@ class ScorerConfig:
 
     @property
     def ttc_time_offsets(self) -> tuple[int, ...]:
-        return tuple(range(0, int(round(self.ttc_time_horizon / self.tracker.dt)), self.ttc_projection_stride))
+        return tuple(
+            range(0, int(round(self.ttc_time_horizon / self.tracker.dt)), self.ttc_projection_stride)
+        )

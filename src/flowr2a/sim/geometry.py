@@ -24,7 +24,13 @@ def ego_points(states: np.ndarray, vehicle: VehicleConfig) -> dict[str, np.ndarr
         out[..., i, 0] = cx + along * cos - across * sin
         out[..., i, 1] = cy + along * sin + across * cos
     forward = np.stack([cos, sin], axis=-1)
-    return {"all": out, "corners": out[..., :4, :], "centre": out[..., 4, :], "rear": out[..., 5, :], "forward": forward}
+    return {
+        "all": out,
+        "corners": out[..., :4, :],
+        "centre": out[..., 4, :],
+        "rear": out[..., 5, :],
+        "forward": forward,
+    }
 
 
 def rectangles_intersect(c1, h1, e1, c2, h2, e2) -> np.ndarray:

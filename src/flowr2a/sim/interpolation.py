@@ -16,7 +16,9 @@ def validate_poses(poses: np.ndarray) -> np.ndarray:
     if poses.dtype.kind not in "fiu":
         raise ValueError(f"trajectories must be numeric, got dtype {poses.dtype}")
     if poses.ndim == 2:
-        raise ValueError(f"trajectories must be (P, T, 3) with T in (8, 40); got {poses.shape}: add a batch axis")
+        raise ValueError(
+            f"trajectories must be (P, T, 3) with T in (8, 40); got {poses.shape}: add a batch axis"
+        )
     if poses.ndim != 3 or poses.shape[1] not in (8, 40) or poses.shape[2] != 3:
         raise ValueError(f"trajectories must be (P, T, 3) with T in (8, 40); got {poses.shape}")
     if poses.shape[0] == 0:

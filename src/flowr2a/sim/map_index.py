@@ -40,7 +40,9 @@ class MapIndex:
     polygons: list[np.ndarray]
 
     @classmethod
-    def build(cls, polygons: list[np.ndarray], center: np.ndarray, radius: float, cell: float = 0.5) -> "MapIndex":
+    def build(
+        cls, polygons: list[np.ndarray], center: np.ndarray, radius: float, cell: float = 0.5
+    ) -> MapIndex:
         """Index `polygons` over the square of half-size `radius` around `center`."""
         words = max(1, (len(polygons) + 63) // 64)
         origin = np.asarray(center, dtype=float) - radius
@@ -78,11 +80,18 @@ class MapIndex:
         boundary_row = np.full(n * n, -1, dtype=np.int32)
         boundary_row[boundary_cells] = np.arange(len(boundary_cells), dtype=np.int32)
         return cls(
-            origin=origin, cell=cell, shape=(n, n), words=words, inside=inside,
-            boundary_cells=boundary_cells, boundary_row=boundary_row, boundary_status=status,
+            origin=origin,
+            cell=cell,
+            shape=(n, n),
+            words=words,
+            inside=inside,
+            boundary_cells=boundary_cells,
+            boundary_row=boundary_row,
+            boundary_status=status,
             edge_start=np.append(first, len(all_cells)),
             edge_polygon=np.concatenate(edge_poly)[order],
-            edge_a=np.concatenate(edge_a)[order], edge_b=np.concatenate(edge_b)[order],
+            edge_a=np.concatenate(edge_a)[order],
+            edge_b=np.concatenate(edge_b)[order],
             polygons=[np.asarray(p) for p in polygons],
         )
 
@@ -101,7 +110,9 @@ class MapIndex:
         row = self.boundary_row[cell_id]
         in_boundary = on_grid & (row >= 0)
         if in_boundary.any():
-            out[in_boundary] |= self._boundary_membership(points[in_boundary], cell_id[in_boundary], row[in_boundary])
+            out[in_boundary] |= self._boundary_membership(
+                points[in_boundary], cell_id[in_boundary], row[in_boundary]
+            )
         if not on_grid.all():
             out[~on_grid] = self._exact(points[~on_grid])
         return out
@@ -112,7 +123,9 @@ class MapIndex:
         start, stop = self.edge_start[row], self.edge_start[row + 1]
         counts = stop - start
         owner = np.repeat(np.arange(len(points)), counts)  # (pairs,)
-        edge = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts) + np.repeat(start, counts)
+        edge = (
+            np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts) + np.repeat(start, counts)
+        )
         crosses = _segments_cross(centre[owner], points[owner], self.edge_a[edge], self.edge_b[edge])
         # Parity of crossings per (point, polygon), then flip the centre status where it is odd.
         key = owner[crosses] * len(self.polygons) + self.edge_polygon[edge[crosses]]
@@ -121,8 +134,11 @@ class MapIndex:
         flips = np.zeros((len(points), self.words), dtype=np.uint64)
         for word in range(self.words):
             sel = polygon_idx // 64 == word
-            np.bitwise_or.at(flips[:, word], point_idx[sel],
-                             np.left_shift(np.uint64(1), (polygon_idx[sel] % 64).astype(np.uint64)))
+            np.bitwise_or.at(
+                flips[:, word],
+                point_idx[sel],
+                np.left_shift(np.uint64(1), (polygon_idx[sel] % 64).astype(np.uint64)),
+            )
         return self.boundary_status[row] ^ flips
 
     def _exact(self, points: np.ndarray) -> np.ndarray:
@@ -145,18 +161,22 @@ def _scanline_cells(ring: np.ndarray, origin: np.ndarray, cell: float, n: int) -
     y = origin[1] + (rows + 0.5) * cell  # (R,)
     crosses = (a[None, :, 1] <= y[:, None]) != (b[None, :, 1] <= y[:, None])  # (R, E) half-open rule
     with np.errstate(divide="ignore", invalid="ignore"):
-        x = a[None, :, 0] + (y[:, None] - a[None, :, 1]) * (b[None, :, 0] - a[None, :, 0]) / (b[None, :, 1] - a[None, :, 1])
+        x = a[None, :, 0] + (y[:, None] - a[None, :, 1]) * (b[None, :, 0] - a[None, :, 0]) / (
+            b[None, :, 1] - a[None, :, 1]
+        )
     x = np.sort(np.where(crosses, x, np.inf), axis=1)  # crossings first, in order, per row
     count = crosses.sum(1)
     ids = []
-    for pair in range(0, int(count.max(initial=0)) // 2):
+    for pair in range(int(count.max(initial=0)) // 2):
         has = count > 2 * pair + 1
         x0, x1 = x[has, 2 * pair], x[has, 2 * pair + 1]
         first = np.ceil((x0 - origin[0]) / cell - 0.5).astype(np.int64).clip(0, n)
         last = np.floor((x1 - origin[0]) / cell - 0.5).astype(np.int64).clip(-1, n - 1)
         length = np.maximum(last - first + 1, 0)
         row_of = np.repeat(rows[has], length)
-        col = np.repeat(first, length) + np.arange(length.sum()) - np.repeat(np.cumsum(length) - length, length)
+        col = (
+            np.repeat(first, length) + np.arange(length.sum()) - np.repeat(np.cumsum(length) - length, length)
+        )
         ids.append(col * n + row_of)
     return np.concatenate(ids) if ids else np.zeros(0, dtype=np.int64)
 

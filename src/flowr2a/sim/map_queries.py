@@ -39,11 +39,13 @@ class SceneMap:
     intersection: np.ndarray
 
     @classmethod
-    def build(cls, road_map: RoadMap, center: np.ndarray, radius: float, cell: float) -> "SceneMap":
+    def build(cls, road_map: RoadMap, center: np.ndarray, radius: float, cell: float) -> SceneMap:
         layers = road_map.polygon_layers
         chosen = np.flatnonzero(np.isin(layers, [int(x) for x in SCORED_LAYERS]))
         if not np.isin(layers[chosen], [int(x) for x in DRIVABLE_LAYERS]).any():
-            raise ValueError("the scene map has no drivable area (no ROADBLOCK, INTERSECTION or CARPARK_AREA polygon)")
+            raise ValueError(
+                "the scene map has no drivable area (no ROADBLOCK, INTERSECTION or CARPARK_AREA polygon)"
+            )
         index = MapIndex.build([road_map.polygon(i) for i in chosen], center, radius, cell)
         words = index.words
         layer_of = layers[chosen]

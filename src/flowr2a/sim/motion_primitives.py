@@ -63,8 +63,9 @@ def _s_amplitude(offset: float, length: float, max_curvature: float) -> float:
     return float(np.clip(amp, -max_curvature, max_curvature))
 
 
-def _rollout(speed: float, accel: np.ndarray, kappa: np.ndarray, s_amp: np.ndarray,
-             s_len: np.ndarray) -> np.ndarray:
+def _rollout(
+    speed: float, accel: np.ndarray, kappa: np.ndarray, s_amp: np.ndarray, s_len: np.ndarray
+) -> np.ndarray:
     """(P,) parameters -> (P, 40, 3) poses. kappa: constant curvature; s_amp/s_len: S profile (amp 0: none)."""
     p = len(accel)
     dt = DT / SUBSTEPS
@@ -116,7 +117,9 @@ def motion_primitives(ego_speed: float, num: int, seed: int) -> np.ndarray:
     length = _lane_change_length(speed)
     kappa_max = _max_curvature(speed)
     profiles = [(k, 0.0) for k in _curvature_levels(n_curv, kappa_max)]
-    profiles += [(0.0, _s_amplitude(side * LANE_CHANGE_OFFSET, length, kappa_max)) for side in (1.0, -1.0)][:n_lc]
+    profiles += [(0.0, _s_amplitude(side * LANE_CHANGE_OFFSET, length, kappa_max)) for side in (1.0, -1.0)][
+        :n_lc
+    ]
     accel, kappa, s_amp, s_len = [], [], [], []
     for a in _accel_levels(n_acc):
         for k, amp in profiles:

@@ -80,8 +80,14 @@ def idm_rollout(scene: Scene, path: Path, target_speed: float, cfg: ReferencePla
                 gap = stop - s - cfg.ego_front
                 if -0.5 < gap < lead_gap:
                     lead_gap, lead_speed = max(gap, 0.0), 0.0
-        desired = cfg.min_gap + v * cfg.headway + v * (v - lead_speed) / (2 * np.sqrt(cfg.max_accel * cfg.max_decel))
-        interaction = (max(desired, cfg.min_gap) / max(lead_gap, cfg.min_gap)) ** 2 if np.isfinite(lead_gap) else 0.0
+        desired = (
+            cfg.min_gap
+            + v * cfg.headway
+            + v * (v - lead_speed) / (2 * np.sqrt(cfg.max_accel * cfg.max_decel))
+        )
+        interaction = (
+            (max(desired, cfg.min_gap) / max(lead_gap, cfg.min_gap)) ** 2 if np.isfinite(lead_gap) else 0.0
+        )
         accel = cfg.max_accel * (1 - (v / max(target_speed, 0.1)) ** cfg.exponent - interaction)
         accel = float(np.clip(accel, -cfg.max_decel, cfg.max_accel))
         v = max(0.0, v + accel * cfg.dt)
@@ -109,6 +115,12 @@ def plan_reference(scene: Scene, cfg: ReferencePlannerConfig | None = None) -> n
     internal = ScorerConfig(ep_normalisation="batch", human_filter=False)
     r = score(forecast_scene(scene), ego, internal)
     w_ep, w_ttc, w_lk, w_hc, _ = internal.epdms_weights
-    without_history = r.nc * r.dac * r.ddc * r.tlc * (w_ep * r.ep + w_ttc * r.ttc + w_lk * r.lk + w_hc) / (
-        w_ep + w_ttc + w_lk + w_hc)  # HC = 1: PDM-Closed scores without the logged history
+    without_history = (
+        r.nc
+        * r.dac
+        * r.ddc
+        * r.tlc
+        * (w_ep * r.ep + w_ttc * r.ttc + w_lk * r.lk + w_hc)
+        / (w_ep + w_ttc + w_lk + w_hc)
+    )  # HC = 1: PDM-Closed scores without the logged history
     return ego[int(np.argmax(without_history))]

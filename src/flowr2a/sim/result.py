@@ -53,7 +53,9 @@ class ScoreResult:
     epdms: np.ndarray
     collision_step: np.ndarray
     ttc_step: np.ndarray
-    ttc_time: np.ndarray  # (P, 40) seconds: smallest projection with an at-fault TTC hit at steps 1..40, capped
+    ttc_time: (
+        np.ndarray
+    )  # (P, 40) seconds: smallest projection with an at-fault TTC hit at steps 1..40, capped
     ego_area: np.ndarray  # (P, 8, 2) bool: [non-drivable, off-route] at steps 5, 10, ..., 40 (0.5 ... 4.0 s)
     states: np.ndarray  # (P, 41, 11) simulated states
 
@@ -63,5 +65,5 @@ class ScoreResult:
     def metrics(self) -> dict[str, np.ndarray]:
         return {name: getattr(self, name) for name in SCALAR_METRICS}
 
-    def select(self, index) -> "ScoreResult":
+    def select(self, index) -> ScoreResult:
         return ScoreResult(**{f.name: getattr(self, f.name)[index] for f in fields(self)})

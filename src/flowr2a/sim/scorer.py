@@ -36,8 +36,10 @@ def _scene_context(scene: Scene, config: ScorerConfig) -> dict:
     key = (scene.token, id(scene.road_map), config.lane_keeping_deviation)
     if key not in _CACHE:
         if len(scene.road_map.route_centerline) < 2:
-            raise ValueError(f"scene {scene.token} has no route (its route centerline has "
-                             f"{len(scene.road_map.route_centerline)} points)")
+            raise ValueError(
+                f"scene {scene.token} has no route (its route centerline has "
+                f"{len(scene.road_map.route_centerline)} points)"
+            )
         centerline = Centerline(scene.road_map.route_centerline)
         _CACHE[key] = {
             "map": SceneMap.build(scene.road_map, scene.ego_state[:2], MAP_RADIUS, MAP_CELL),
@@ -48,8 +50,10 @@ def _scene_context(scene: Scene, config: ScorerConfig) -> dict:
         while len(_CACHE) > 8:
             _CACHE.popitem(last=False)
     if scene.num_steps < config.tracker.num_steps + 1:
-        raise ValueError(f"scene {scene.token} has {scene.num_steps} object steps; at least "
-                         f"{config.tracker.num_steps + 1} are needed")
+        raise ValueError(
+            f"scene {scene.token} has {scene.num_steps} object steps; at least "
+            f"{config.tracker.num_steps + 1} are needed"
+        )
     return {**_CACHE[key], "tracks": Tracks.from_scene(scene, scene.ego_state, config)}
 
 
@@ -89,8 +93,11 @@ def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, cont
         upper = np.arange(1, t_count + 1)
         lower = np.maximum(0, upper - window - 1)
         worst = (cumulative[:, upper] - cumulative[:, lower]).max(axis=1)
-        return np.where(worst < config.ddc_compliance_threshold, 1.0,
-                        np.where(worst < config.ddc_violation_threshold, 0.5, 0.0))
+        return np.where(
+            worst < config.ddc_compliance_threshold,
+            1.0,
+            np.where(worst < config.ddc_violation_threshold, 0.5, 0.0),
+        )
 
     centerline = context["centerline"]
     _, start_arc = centerline.nearest(centre[:1, 0])  # every plan starts from the same state
@@ -102,14 +109,18 @@ def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, cont
         "dac": np.where(areas.non_drivable.any(axis=1), 0.0, 1.0),
         "ddc": direction_compliance(areas.oncoming & ~areas.centre_in_intersection),
         "ddc_v1": direction_compliance(areas.oncoming),
-        "tlc": np.where(red_light_violations(scene, context["map"], pts["corners"], areas).any(axis=1), 0.0, 1.0),
+        "tlc": np.where(
+            red_light_violations(scene, context["map"], pts["corners"], areas).any(axis=1), 0.0, 1.0
+        ),
         "ttc": ttc,
         "ttc_v1": ttc_v1,
         "ttc_step": np.where(first_ttc == np.iinfo(np.int64).max, -1, first_ttc),
         "ttc_time": ttc_time,
         "progress": np.maximum(0.0, end_arc - start_arc[0]),
         "lk": lane_keeping(off_lane, areas.centre_in_intersection, config),
-        "c": comfort_checks(states, config.comfort, config.vehicle.rear_axle_to_center, v1=True, dt=dt).astype(float),
+        "c": comfort_checks(
+            states, config.comfort, config.vehicle.rear_axle_to_center, v1=True, dt=dt
+        ).astype(float),
         "ego_area": np.stack([areas.non_drivable, areas.oncoming], axis=-1)[:, 5::5],
     }
 
@@ -132,18 +143,25 @@ def _score_alone(scene: Scene, poses: np.ndarray, config: ScorerConfig, context:
     states = simulate(scene.ego_state, poses, config)
     m = evaluate_states(scene, states, config, context)
     m["hc"] = np.ones(1)
-    m["ep"] = aggregate.normalise_progress(m["progress"], m["nc"] * m["dac"] * m["ddc"] * m["tlc"],
-                                           config.progress_distance_threshold, v1=False)
+    m["ep"] = aggregate.normalise_progress(
+        m["progress"], m["nc"] * m["dac"] * m["ddc"] * m["tlc"], config.progress_distance_threshold, v1=False
+    )
     return m
 
 
-def score(scene: Scene, trajectories: np.ndarray, config: ScorerConfig | None = None,
-          previous_states: np.ndarray | None = None) -> ScoreResult:
+def score(
+    scene: Scene,
+    trajectories: np.ndarray,
+    config: ScorerConfig | None = None,
+    previous_states: np.ndarray | None = None,
+) -> ScoreResult:
     """Simulate and score (P, 8|40, 3) ego-frame trajectories; `previous_states` (P, 41, 11) enables EC."""
     config = config or ScorerConfig()
     trajectories = validate_poses(trajectories)
     if previous_states is not None and previous_states.shape != (len(trajectories), 41, 11):
-        raise ValueError(f"previous_states must be {(len(trajectories), 41, 11)}; got {previous_states.shape}")
+        raise ValueError(
+            f"previous_states must be {(len(trajectories), 41, 11)}; got {previous_states.shape}"
+        )
     context = _scene_context(scene, config)
     plans = np.concatenate([scene.reference_trajectory[None], _as_40_knots(trajectories)])
     states_all = simulate(scene.ego_state, plans, config)
@@ -153,14 +171,24 @@ def score(scene: Scene, trajectories: np.ndarray, config: ScorerConfig | None = 
     states = states_all[1:]
 
     m["hc"] = history_comfort(states, scene.ego_history, config).astype(float)
-    m["ec"] = (extended_comfort(states, previous_states, config).astype(float)
-               if previous_states is not None else np.full(len(states), np.nan))
+    m["ec"] = (
+        extended_comfort(states, previous_states, config).astype(float)
+        if previous_states is not None
+        else np.full(len(states), np.nan)
+    )
     gate_v2 = m["nc"] * m["dac"] * m["ddc"] * m["tlc"]
     gate_v1 = m["nc"] * m["dac"]
-    m["ep"] = aggregate.ego_progress(m["progress"], gate_v2, ref["progress"],
-                                     ref["nc"] * ref["dac"] * ref["ddc"] * ref["tlc"], config, v1=False)
-    m["ep_v1"] = aggregate.ego_progress(m["progress"], gate_v1, ref["progress"], ref["nc"] * ref["dac"],
-                                        config, v1=True)
+    m["ep"] = aggregate.ego_progress(
+        m["progress"],
+        gate_v2,
+        ref["progress"],
+        ref["nc"] * ref["dac"] * ref["ddc"] * ref["tlc"],
+        config,
+        v1=False,
+    )
+    m["ep_v1"] = aggregate.ego_progress(
+        m["progress"], gate_v1, ref["progress"], ref["nc"] * ref["dac"], config, v1=True
+    )
     m["ep_safe"] = aggregate.safety_masked_progress(m["ep"], m["nc"], m["ttc"])
     m["pdms"] = aggregate.pdms(m, config)
     m["pdm_score"] = aggregate.epdms(m, config, with_ec=False)

@@ -30,5 +30,7 @@ def simulate(ego_state: np.ndarray, poses: np.ndarray, config: ScorerConfig) -> 
         accel, steering_rate = lqr_commands(
             states[:, step], ref[:, step], velocity, curvature, step, cfg, config.vehicle.wheelbase
         )
-        states[:, step + 1] = bicycle_step(states[:, step], accel, steering_rate, cfg, config.vehicle.wheelbase)
+        states[:, step + 1] = bicycle_step(
+            states[:, step], accel, steering_rate, cfg, config.vehicle.wheelbase
+        )
     return states

@@ -73,8 +73,13 @@ def fit_profiles(ref: np.ndarray, cfg: TrackerConfig) -> tuple[np.ndarray, np.nd
 
 
 def lqr_commands(
-    state: np.ndarray, ref_pose: np.ndarray, velocity_profile: np.ndarray, curvature_profile: np.ndarray,
-    step: int, cfg: TrackerConfig, wheelbase: float,
+    state: np.ndarray,
+    ref_pose: np.ndarray,
+    velocity_profile: np.ndarray,
+    curvature_profile: np.ndarray,
+    step: int,
+    cfg: TrackerConfig,
+    wheelbase: float,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Acceleration and steering-rate commands (P,) at `step` from the state (P, 11) and reference (P, 3)."""
     dt, horizon = cfg.dt, cfg.horizon
@@ -86,7 +91,9 @@ def lqr_commands(
     speed = state[:, VX]
 
     gain = horizon * dt  # B of the one-step longitudinal problem
-    accel = -(gain * cfg.q_longitudinal / (gain**2 * cfg.q_longitudinal + cfg.r_longitudinal)) * (speed - v_ref)
+    accel = -(gain * cfg.q_longitudinal / (gain**2 * cfg.q_longitudinal + cfg.r_longitudinal)) * (
+        speed - v_ref
+    )
 
     x_r, y_r, h_r = ref_pose[:, 0], ref_pose[:, 1], ref_pose[:, 2]
     lateral = -(state[:, X] - x_r) * np.sin(h_r) + (state[:, Y] - y_r) * np.cos(h_r)
@@ -100,7 +107,7 @@ def lqr_commands(
     v_j = speed[:, None] + (j * dt)[None] * accel[:, None]  # (P, N)
     a = v_j * dt
     b = a / wheelbase
-    before = lambda x: np.cumsum(x, axis=1) - x  # noqa: E731  (sum over i < j)
+    before = lambda x: np.cumsum(x, axis=1) - x
     phi01, phi12 = a.sum(1), b.sum(1)
     phi02 = (a * before(b)).sum(1)
     g1_steps = b * (j * dt)[None]  # b_j times Gamma_2 before step j

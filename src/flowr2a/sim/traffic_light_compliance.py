@@ -9,7 +9,9 @@ from flowr2a.sim.map_queries import EgoAreas, SceneMap
 from flowr2a.world.scene import Scene
 
 
-def red_light_violations(scene: Scene, scene_map: SceneMap, corners: np.ndarray, areas: EgoAreas) -> np.ndarray:
+def red_light_violations(
+    scene: Scene, scene_map: SceneMap, corners: np.ndarray, areas: EgoAreas
+) -> np.ndarray:
     """corners (N, T, 4, 2) -> (N, T) bool: the ego touches a red on-route connector at that step."""
     n, t_count = corners.shape[:2]
     road_map = scene.road_map
@@ -52,6 +54,8 @@ def _edges_cross(ring: np.ndarray, box: np.ndarray) -> np.ndarray:
     for i in range(4):
         p, q = box[:, i], box[:, (i + 1) % 4]
         c, v = len(box), len(ring)
-        crosses = _segments_cross(np.repeat(p, v, 0), np.repeat(q, v, 0), np.tile(ring_a, (c, 1)), np.tile(ring_b, (c, 1)))
+        crosses = _segments_cross(
+            np.repeat(p, v, 0), np.repeat(q, v, 0), np.tile(ring_a, (c, 1)), np.tile(ring_b, (c, 1))
+        )
         out |= crosses.reshape(c, v).any(axis=1)
     return out

@@ -50,7 +50,12 @@ OBJECT_COLORS = {
     "bicycle": "#17becf",
     "static": "#8c564b",
 }
-_STATIC_TYPES = (ObjectType.TRAFFIC_CONE, ObjectType.BARRIER, ObjectType.CZONE_SIGN, ObjectType.GENERIC_OBJECT)
+_STATIC_TYPES = (
+    ObjectType.TRAFFIC_CONE,
+    ObjectType.BARRIER,
+    ObjectType.CZONE_SIGN,
+    ObjectType.GENERIC_OBJECT,
+)
 
 
 def _object_class(object_type: int) -> str:
@@ -68,7 +73,9 @@ def _box_corners(cx, cy, heading, length, width, front=None, rear=None) -> np.nd
     front = 0.5 * length if front is None else front
     rear = 0.5 * length if rear is None else rear
     c, s = np.cos(heading), np.sin(heading)
-    local = np.array([[front, 0.5 * width], [-rear, 0.5 * width], [-rear, -0.5 * width], [front, -0.5 * width]])
+    local = np.array(
+        [[front, 0.5 * width], [-rear, 0.5 * width], [-rear, -0.5 * width], [front, -0.5 * width]]
+    )
     return np.stack([cx + c * local[:, 0] - s * local[:, 1], cy + s * local[:, 0] + c * local[:, 1]], axis=1)
 
 
@@ -84,7 +91,9 @@ class _Frame:
         xy = np.asarray(xy, dtype=np.float64)
         if self.ego_frame:
             return np.stack([-xy[..., 1], xy[..., 0]], axis=-1)
-        return self.scene.poses_to_global(np.concatenate([xy, np.zeros(xy.shape[:-1] + (1,))], axis=-1))[..., :2]
+        return self.scene.poses_to_global(np.concatenate([xy, np.zeros(xy.shape[:-1] + (1,))], axis=-1))[
+            ..., :2
+        ]
 
     def page(self, xy: np.ndarray) -> np.ndarray:
         xy = np.asarray(xy, dtype=np.float64)
@@ -152,22 +161,47 @@ def _draw_map(ax: Axes, scene: Scene, frame: _Frame, extent: float) -> tuple[boo
             rings[m] = ring
     layers = road_map.polygon_layers
 
-    drivable = [Polygon(r, closed=True) for m, r in rings.items() if layers[m] in [int(x) for x in DRIVABLE_LAYERS]]
-    ax.add_collection(PatchCollection(drivable, facecolor=DRIVABLE_COLOR, edgecolor="#c4c4c4",
-                                      linewidth=0.6, zorder=1))
-    route = [Polygon(r, closed=True) for m, r in rings.items()
-             if layers[m] in (MapLayer.LANE, MapLayer.LANE_CONNECTOR) and road_map.polygon_on_route[m]]
+    drivable = [
+        Polygon(r, closed=True) for m, r in rings.items() if layers[m] in [int(x) for x in DRIVABLE_LAYERS]
+    ]
+    ax.add_collection(
+        PatchCollection(drivable, facecolor=DRIVABLE_COLOR, edgecolor="#c4c4c4", linewidth=0.6, zorder=1)
+    )
+    route = [
+        Polygon(r, closed=True)
+        for m, r in rings.items()
+        if layers[m] in (MapLayer.LANE, MapLayer.LANE_CONNECTOR) and road_map.polygon_on_route[m]
+    ]
     ax.add_collection(PatchCollection(route, facecolor=ROUTE_TINT, edgecolor="none", alpha=0.35, zorder=2))
     lanes = [Polygon(r, closed=True) for m, r in rings.items() if layers[m] == MapLayer.LANE]
-    ax.add_collection(PatchCollection(lanes, facecolor="none", edgecolor=LANE_EDGE_COLOR, linewidth=0.6,
-                                      zorder=3))
+    ax.add_collection(
+        PatchCollection(lanes, facecolor="none", edgecolor=LANE_EDGE_COLOR, linewidth=0.6, zorder=3)
+    )
     connectors = [Polygon(r, closed=True) for m, r in rings.items() if layers[m] == MapLayer.LANE_CONNECTOR]
-    ax.add_collection(PatchCollection(connectors, facecolor="none", edgecolor=LANE_EDGE_COLOR, linewidth=0.35,
-                                      linestyle=(0, (4, 3)), alpha=0.7, zorder=3))
+    ax.add_collection(
+        PatchCollection(
+            connectors,
+            facecolor="none",
+            edgecolor=LANE_EDGE_COLOR,
+            linewidth=0.35,
+            linestyle=(0, (4, 3)),
+            alpha=0.7,
+            zorder=3,
+        )
+    )
     for m, r in rings.items():
         if layers[m] == MapLayer.CROSSWALK:
-            ax.add_patch(Polygon(r, closed=True, facecolor="none", edgecolor=CROSSWALK_COLOR, hatch="////",
-                                 linewidth=0.6, zorder=3))
+            ax.add_patch(
+                Polygon(
+                    r,
+                    closed=True,
+                    facecolor="none",
+                    edgecolor=CROSSWALK_COLOR,
+                    hatch="////",
+                    linewidth=0.6,
+                    zorder=3,
+                )
+            )
 
     # Lane centerlines, faint, with small arrowheads every ~25 m (inside the view) for the driving direction.
     for m in rings:
@@ -179,10 +213,21 @@ def _draw_map(ax: Axes, scene: Scene, frame: _Frame, extent: float) -> tuple[boo
         ax.plot(line[:, 0], line[:, 1], color="#b0b0b0", linewidth=0.5, linestyle=":", zorder=3)
         if layers[m] == MapLayer.LANE:
             for i, j in _arrow_segments(line, centre, extent):
-                ax.annotate("", xy=line[j], xytext=line[i],
-                            arrowprops={"arrowstyle": "-|>", "color": "#8a8a8a", "lw": 0.6, "mutation_scale": 8,
-                                            "shrinkA": 0, "shrinkB": 0},
-                            zorder=3, annotation_clip=True)
+                ax.annotate(
+                    "",
+                    xy=line[j],
+                    xytext=line[i],
+                    arrowprops={
+                        "arrowstyle": "-|>",
+                        "color": "#8a8a8a",
+                        "lw": 0.6,
+                        "mutation_scale": 8,
+                        "shrinkA": 0,
+                        "shrinkB": 0,
+                    },
+                    zorder=3,
+                    annotation_clip=True,
+                )
 
     # Traffic lights at t0: each signalised connector's centerline and a stop bar at its entry.
     red_now = np.asarray(scene.red_lights[0], dtype=bool)
@@ -192,8 +237,9 @@ def _draw_map(ax: Axes, scene: Scene, frame: _Frame, extent: float) -> tuple[boo
         if len(line) < 2:
             continue
         color = RED_LIGHT if red_now[m] else GREEN_LIGHT
-        ax.plot(line[:, 0], line[:, 1], color=color, linewidth=1.4, alpha=0.75, zorder=4,
-                solid_capstyle="butt")
+        ax.plot(
+            line[:, 0], line[:, 1], color=color, linewidth=1.4, alpha=0.75, zorder=4, solid_capstyle="butt"
+        )
         direction = line[1] - line[0]
         norm = np.hypot(*direction)
         if norm > 1e-9:
@@ -205,8 +251,15 @@ def _draw_map(ax: Axes, scene: Scene, frame: _Frame, extent: float) -> tuple[boo
     # The route centerline.
     route_line = frame.page(road_map.route_centerline)
     if len(route_line) >= 2:
-        ax.plot(route_line[:, 0], route_line[:, 1], color=ROUTE_COLOR, linewidth=1.0, linestyle=(0, (6, 4)),
-                alpha=0.8, zorder=5)
+        ax.plot(
+            route_line[:, 0],
+            route_line[:, 1],
+            color=ROUTE_COLOR,
+            linewidth=1.0,
+            linestyle=(0, (6, 4)),
+            alpha=0.8,
+            zorder=5,
+        )
     has_crosswalks = any(layers[m] == MapLayer.CROSSWALK for m in rings)
     return len(lit) > 0, has_crosswalks
 
@@ -235,29 +288,52 @@ def _draw_objects(ax: Axes, scene: Scene, frame: _Frame, extent: float) -> set[s
             pts = frame.page(future[future_valid])
             ax.scatter(pts[:, 0], pts[:, 1], s=5, color=color, alpha=0.35, linewidths=0, zorder=6)
         corners = frame.page(_box_corners(x, y, heading, length, width))
-        ax.add_patch(Polygon(corners, closed=True, facecolor=color, edgecolor="black", linewidth=0.6,
-                             alpha=0.85, zorder=7))
+        ax.add_patch(
+            Polygon(
+                corners, closed=True, facecolor=color, edgecolor="black", linewidth=0.6, alpha=0.85, zorder=7
+            )
+        )
         # A tick from the centre to the front edge shows the heading even when the object stands still.
         nose = frame.page(np.array([x + 0.5 * length * np.cos(heading), y + 0.5 * length * np.sin(heading)]))
-        ax.plot([page_centre[0], nose[0]], [page_centre[1], nose[1]], color="white", linewidth=0.8, zorder=7.5)
+        ax.plot(
+            [page_centre[0], nose[0]], [page_centre[1], nose[1]], color="white", linewidth=0.8, zorder=7.5
+        )
         speed = float(np.hypot(vx, vy))
         if speed > 0.3:
             tip = frame.page(np.array([x, y]) + VELOCITY_ARROW_SECONDS * np.array([vx, vy]))
-            ax.annotate("", xy=tip, xytext=page_centre,
-                        arrowprops={"arrowstyle": "-|>", "color": "black", "lw": 0.8, "mutation_scale": 7,
-                                        "shrinkA": 0, "shrinkB": 0},
-                        zorder=8, annotation_clip=True)
+            ax.annotate(
+                "",
+                xy=tip,
+                xytext=page_centre,
+                arrowprops={
+                    "arrowstyle": "-|>",
+                    "color": "black",
+                    "lw": 0.8,
+                    "mutation_scale": 7,
+                    "shrinkA": 0,
+                    "shrinkB": 0,
+                },
+                zorder=8,
+                annotation_clip=True,
+            )
     return drawn
 
 
 def _draw_ego(ax: Axes, scene: Scene, frame: _Frame) -> None:
     x0, y0, h0 = scene.ego_state[:3]
     corners = frame.page(_box_corners(x0, y0, h0, 0.0, EGO_WIDTH, front=EGO_FRONT, rear=EGO_REAR))
-    ax.add_patch(Polygon(corners, closed=True, facecolor=EGO_COLOR, edgecolor="black", linewidth=1.2,
-                         zorder=10))
+    ax.add_patch(
+        Polygon(corners, closed=True, facecolor=EGO_COLOR, edgecolor="black", linewidth=1.2, zorder=10)
+    )
     # front bumper emphasised, rear axle marked
-    ax.plot(corners[[0, 3], 0], corners[[0, 3], 1], color="black", linewidth=2.5, zorder=10.5,
-            solid_capstyle="butt")
+    ax.plot(
+        corners[[0, 3], 0],
+        corners[[0, 3], 1],
+        color="black",
+        linewidth=2.5,
+        zorder=10.5,
+        solid_capstyle="butt",
+    )
     origin = frame.page(np.array([x0, y0]))
     ax.plot(*origin, marker="+", color="black", markersize=5, zorder=10.5)
 
@@ -265,8 +341,17 @@ def _draw_ego(ax: Axes, scene: Scene, frame: _Frame) -> None:
     line = frame.page_from_ego(np.concatenate([np.zeros((1, 2)), human]))
     marks = frame.page_from_ego(human[FUTURE_EVERY - 1 :: FUTURE_EVERY])
     ax.plot(line[:, 0], line[:, 1], color="black", linewidth=1.6, zorder=12)
-    ax.plot(marks[:, 0], marks[:, 1], linestyle="none", marker="o", markersize=3.5, markerfacecolor="white",
-            markeredgecolor="black", markeredgewidth=1.0, zorder=12.5)
+    ax.plot(
+        marks[:, 0],
+        marks[:, 1],
+        linestyle="none",
+        marker="o",
+        markersize=3.5,
+        markerfacecolor="white",
+        markeredgecolor="black",
+        markeredgewidth=1.0,
+        zorder=12.5,
+    )
 
 
 def _draw_trajectories(ax: Axes, frame: _Frame, trajectories, values, metric_name) -> None:
@@ -293,13 +378,20 @@ def _draw_trajectories(ax: Axes, frame: _Frame, trajectories, values, metric_nam
     cmap = colormaps["RdYlGn"]
     norm = Normalize(vmin=vmin, vmax=vmax)
     # NaN values first (grey, at the bottom), then ascending, so the best-valued lines lie on top.
-    order = np.concatenate([np.flatnonzero(~finite), np.flatnonzero(finite)[np.argsort(vals[finite], kind="stable")]])
+    order = np.concatenate(
+        [np.flatnonzero(~finite), np.flatnonzero(finite)[np.argsort(vals[finite], kind="stable")]]
+    )
     # Worse lines are thinner and fainter, so that the good ones stand out.
-    colors = [(0.6, 0.6, 0.6, 0.4) if not finite[i] else cmap(norm(vals[i]))[:3] + (0.45 + 0.5 * norm(vals[i]),)
-              for i in order]
+    colors = [
+        (0.6, 0.6, 0.6, 0.4) if not finite[i] else cmap(norm(vals[i]))[:3] + (0.45 + 0.5 * norm(vals[i]),)
+        for i in order
+    ]
     widths = [0.7 if not finite[i] else 0.7 + 1.1 * norm(vals[i]) for i in order]
-    ax.add_collection(LineCollection([lines[i] for i in order], colors=colors, linewidths=widths, zorder=9,
-                                     capstyle="round"))
+    ax.add_collection(
+        LineCollection(
+            [lines[i] for i in order], colors=colors, linewidths=widths, zorder=9, capstyle="round"
+        )
+    )
     mappable = ScalarMappable(norm=norm, cmap=cmap)
     mappable.set_array([])
     colorbar = ax.figure.colorbar(mappable, ax=ax, fraction=0.046, pad=0.03)
@@ -309,7 +401,9 @@ def _draw_trajectories(ax: Axes, frame: _Frame, trajectories, values, metric_nam
 def _legend(ax: Axes, present: set[str], has_lights: bool, has_crosswalks: bool) -> None:
     handles = [
         Patch(facecolor=EGO_COLOR, edgecolor="black", label="ego (t0)"),
-        Line2D([], [], color="black", marker="o", markerfacecolor="white", markersize=4, label="human future"),
+        Line2D(
+            [], [], color="black", marker="o", markerfacecolor="white", markersize=4, label="human future"
+        ),
         Line2D([], [], color=ROUTE_COLOR, linestyle=(0, (6, 4)), label="route centerline"),
         Patch(facecolor=ROUTE_TINT, alpha=0.6, label="on-route lanes"),
     ]
@@ -370,7 +464,6 @@ def draw_scene(
     ax.tick_params(labelsize=7)
     if title is None:
         speed = float(np.hypot(*scene.ego_state[3:5]))
-        title = (f"{scene.scene_type}  |  {scene.log_token} frame {scene.frame_index}  |  "
-                 f"v = {speed:.1f} m/s")
+        title = f"{scene.scene_type}  |  {scene.log_token} frame {scene.frame_index}  |  v = {speed:.1f} m/s"
     ax.set_title(title, fontsize=9)
     return ax

@@ -13,7 +13,12 @@ from flowr2a.config_utils import from_dict
 @dataclass(frozen=True)
 class MapConfig:
     scene_type_weights: dict = field(
-        default_factory=lambda: {"straight": 0.2, "curve": 0.2, "intersection_4way": 0.35, "intersection_t": 0.25}
+        default_factory=lambda: {
+            "straight": 0.2,
+            "curve": 0.2,
+            "intersection_4way": 0.35,
+            "intersection_t": 0.25,
+        }
     )
     lane_width: tuple[float, float] = (3.2, 3.8)
     forward_lanes: tuple[int, int] = (1, 3)  # inclusive range of same-direction lanes
@@ -112,6 +117,6 @@ class WorldConfig:
     reference_planner: ReferencePlannerConfig = field(default_factory=ReferencePlannerConfig)
 
     @classmethod
-    def from_dict(cls, data: dict | None) -> "WorldConfig":
+    def from_dict(cls, data: dict | None) -> WorldConfig:
         """Build from a plain (Hydra) mapping; unknown keys and empty ranges are errors that name them."""
         return from_dict(cls, data, "world")

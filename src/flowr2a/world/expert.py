@@ -19,7 +19,9 @@ def sample_expert(cfg: ExpertConfig, limit: float, rng: np.random.Generator) -> 
         "wanders": rng.random() < cfg.wander_probability,
         "tailgates": rng.random() < cfg.tailgate_probability,
     }
-    speed = limit * (rng.uniform(*cfg.speeding_factor) if deviations["speeding"] else rng.uniform(*cfg.speed_factor))
+    speed = limit * (
+        rng.uniform(*cfg.speeding_factor) if deviations["speeding"] else rng.uniform(*cfg.speed_factor)
+    )
     driver = Driver(
         desired_speed=speed,
         headway=0.5 if deviations["tailgates"] else rng.uniform(*cfg.headway),
@@ -55,9 +57,13 @@ class EgoBehaviour:
 
     def settle(self, ego: Agent) -> None:
         """Start the ego where its lateral law puts it, so the first step has no sideways jump."""
-        ego.lateral = self.base + self.wander_amplitude * np.sin(2 * np.pi * ego.s / self.wander_length + self.wander_phase)
+        ego.lateral = self.base + self.wander_amplitude * np.sin(
+            2 * np.pi * ego.s / self.wander_length + self.wander_phase
+        )
 
-    def update_lateral(self, ego: Agent, agents: list[Agent], boxes: np.ndarray, time: float, dt: float) -> None:
+    def update_lateral(
+        self, ego: Agent, agents: list[Agent], boxes: np.ndarray, time: float, dt: float
+    ) -> None:
         if self.change_start is None and len(self.lane_offsets) > 1 and ego.speed > 1.0:
             self._maybe_start_change(ego, agents, boxes, time)
         if self.change_start is not None:

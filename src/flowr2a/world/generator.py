@@ -12,7 +12,7 @@ import numpy as np
 from flowr2a.world.agents import Agent
 from flowr2a.world.config import WorldConfig
 from flowr2a.world.geometry import Path
-from flowr2a.world.log_simulator import box_states, step_agents
+from flowr2a.world.log_simulator import step_agents
 from flowr2a.world.map_builder import MapLayout, build_layout
 from flowr2a.world.road_map import MapLayer
 from flowr2a.world.scene import DrivingCommand, Scene
@@ -33,11 +33,15 @@ def choose_scene_type(cfg: WorldConfig, rng: np.random.Generator) -> str:
     names = sorted(cfg.map.scene_type_weights)
     weights = np.array([cfg.map.scene_type_weights[n] for n in names], dtype=float)
     if (weights < 0).any() or weights.sum() <= 0:
-        raise ValueError(f"world.map.scene_type_weights={cfg.map.scene_type_weights} must be >= 0 with a positive sum")
+        raise ValueError(
+            f"world.map.scene_type_weights={cfg.map.scene_type_weights} must be >= 0 with a positive sum"
+        )
     return names[int(rng.choice(len(names), p=weights / weights.sum()))]
 
 
-def run_log(agents: list[Agent], behaviour, plan, steps: int, cfg: WorldConfig) -> tuple[np.ndarray, np.ndarray]:
+def run_log(
+    agents: list[Agent], behaviour, plan, steps: int, cfg: WorldConfig
+) -> tuple[np.ndarray, np.ndarray]:
     """(steps, N, 5) box states of every agent (the ego is agents[0]) and (steps, 5) the ego's rear axle."""
     record = np.zeros((steps, len(agents), 5))
     ego_rear = np.zeros((steps, 5))  # x, y, heading, speed of the ego rear axle, lateral offset
@@ -49,8 +53,13 @@ def run_log(agents: list[Agent], behaviour, plan, steps: int, cfg: WorldConfig) 
         # step_agents moved the agents already; the ego pose at `time` is the box minus the centre offset.
         h = boxes[0, 2]
         offset = ego.front - 0.5 * ego.size[0]
-        ego_rear[k] = (boxes[0, 0] - offset * np.cos(h), boxes[0, 1] - offset * np.sin(h), h,
-                       np.hypot(*boxes[0, 3:5]), ego.lateral)
+        ego_rear[k] = (
+            boxes[0, 0] - offset * np.cos(h),
+            boxes[0, 1] - offset * np.sin(h),
+            h,
+            np.hypot(*boxes[0, 3:5]),
+            ego.lateral,
+        )
     return record, ego_rear
 
 
@@ -67,7 +76,9 @@ def ego_states(ego_rear: np.ndarray) -> np.ndarray:
     return out
 
 
-def route_centerline(layout: MapLayout, chain: list[str], lateral: float, lane_offsets: list[float]) -> np.ndarray:
+def route_centerline(
+    layout: MapLayout, chain: list[str], lateral: float, lane_offsets: list[float]
+) -> np.ndarray:
     """The route centerline from the ego's current lane (PDM: a path over route lanes from that lane)."""
     first = layout.lanes[chain[0]]
     if len(chain) == 1 and len(lane_offsets) > 1:
@@ -99,11 +110,15 @@ def driving_command(centerline: np.ndarray, ego_xy: np.ndarray) -> int:
     return int(DrivingCommand.STRAIGHT)
 
 
-def generate_log(cfg: WorldConfig, seed: int, split: str, log_index: int, with_reference: bool = True) -> list[Scene]:
+def generate_log(
+    cfg: WorldConfig, seed: int, split: str, log_index: int, with_reference: bool = True
+) -> list[Scene]:
     """All frames of one log as scenes. Deterministic in (seed, split, log_index) and the config."""
     rng = log_rng(seed, split, log_index)
     scene_type = choose_scene_type(cfg, rng)
-    layout = build_layout(scene_type, cfg.map, rng).transform(rng.uniform(-np.pi, np.pi), rng.uniform(-500, 500, 2))
+    layout = build_layout(scene_type, cfg.map, rng).transform(
+        rng.uniform(-np.pi, np.pi), rng.uniform(-500, 500, 2)
+    )
     route_blocks, chain = ego_route(layout, rng)
     ego, behaviour, _ = make_ego(layout, chain, cfg, rng)
     agents = [ego] + populate(layout, ego, chain, cfg, rng)
@@ -113,8 +128,11 @@ def generate_log(cfg: WorldConfig, seed: int, split: str, log_index: int, with_r
     steps = int(round((WARMUP + cfg.log.first_frame_time + 0.5 * (frames - 1)) / DT)) + horizon + 1
     record, ego_rear = run_log(agents, behaviour, plan, steps, cfg)
     ego_log = ego_states(ego_rear)
-    connectors = [(m, lane.light_group) for m, lane in enumerate(layout.lanes.values())
-                  if lane.layer == MapLayer.LANE_CONNECTOR and lane.light_group is not None]
+    connectors = [
+        (m, lane.light_group)
+        for m, lane in enumerate(layout.lanes.values())
+        if lane.layer == MapLayer.LANE_CONNECTOR and lane.light_group is not None
+    ]
     scenes, previous = [], None
     for frame in range(frames):
         t0 = cfg.log.first_frame_time + 0.5 * frame
@@ -156,7 +174,9 @@ def generate_log(cfg: WorldConfig, seed: int, split: str, log_index: int, with_r
         if with_reference:
             from flowr2a.sim.reference_planner import plan_reference  # sim builds on world, not the reverse
 
-            scene = dataclasses.replace(scene, reference_trajectory=plan_reference(scene, cfg.reference_planner))
+            scene = dataclasses.replace(
+                scene, reference_trajectory=plan_reference(scene, cfg.reference_planner)
+            )
         scenes.append(scene)
         previous = token
     return scenes
@@ -170,7 +190,8 @@ def _ego_frame_poses(ego_state: np.ndarray, poses: np.ndarray) -> np.ndarray:
     return np.stack([c * dx + s * dy, -s * dx + c * dy, heading], axis=1)
 
 
-def generate_scenes(cfg: WorldConfig, seed: int, split: str, num_logs: int, start: int = 0,
-                    with_reference: bool = True) -> Iterator[Scene]:
+def generate_scenes(
+    cfg: WorldConfig, seed: int, split: str, num_logs: int, start: int = 0, with_reference: bool = True
+) -> Iterator[Scene]:
     for log_index in range(start, start + num_logs):
         yield from generate_log(cfg, seed, split, log_index, with_reference)

@@ -50,7 +50,12 @@ def bezier(p0, p1, p2, p3, spacing: float = 1.0) -> np.ndarray:
     ctrl = np.array([p0, p1, p2, p3], dtype=float)
     rough = np.linalg.norm(np.diff(ctrl, axis=0), axis=1).sum()
     u = np.linspace(0.0, 1.0, max(8, int(np.ceil(rough / spacing)) * 2))[:, None]
-    pts = (1 - u) ** 3 * ctrl[0] + 3 * (1 - u) ** 2 * u * ctrl[1] + 3 * (1 - u) * u**2 * ctrl[2] + u**3 * ctrl[3]
+    pts = (
+        (1 - u) ** 3 * ctrl[0]
+        + 3 * (1 - u) ** 2 * u * ctrl[1]
+        + 3 * (1 - u) * u**2 * ctrl[2]
+        + u**3 * ctrl[3]
+    )
     return resample(pts, spacing)
 
 
@@ -95,7 +100,9 @@ class Path:
         h1 = np.interp(np.asarray(s) + ds, self.s, self.heading)
         return (h1 - h0) / (2 * ds)
 
-    def project(self, xy: np.ndarray, window: tuple[float, float] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    def project(
+        self, xy: np.ndarray, window: tuple[float, float] | None = None
+    ) -> tuple[np.ndarray, np.ndarray]:
         """(N, 2) points -> arclength (N,) of the closest point and signed lateral offset (left +).
 
         `window` (s_min, s_max) restricts the search to that stretch of the path (much faster for agents

@@ -25,8 +25,13 @@ def box_states(agents: list[Agent], time: float) -> np.ndarray:
             x, y, h = agent.path.pose_at(np.asarray(agent.s), agent.lateral)
             h = h + agent.heading_offset
             centre_offset = agent.front - 0.5 * agent.size[0]
-            out[n] = (x + centre_offset * np.cos(h), y + centre_offset * np.sin(h), h,
-                      agent.speed * np.cos(h), agent.speed * np.sin(h))
+            out[n] = (
+                x + centre_offset * np.cos(h),
+                y + centre_offset * np.sin(h),
+                h,
+                agent.speed * np.cos(h),
+                agent.speed * np.sin(h),
+            )
         elif agent.kind == "walker":
             direction = agent.end - agent.start
             distance = np.linalg.norm(direction)
@@ -53,7 +58,7 @@ def nearest_obstacle(
         path_heading = agent.path.pose_at(np.asarray(agent.s))[2]
         crossing = np.abs(np.angle(np.exp(1j * (now[:, 2] - path_heading)))) > np.deg2rad(30)
         moving = np.hypot(now[:, 3], now[:, 4]) > 0.3
-        times = PREDICTION_TIMES[PREDICTION_TIMES <= yield_horizon]
+        times = PREDICTION_TIMES[yield_horizon >= PREDICTION_TIMES]
         yielding = crossing & moving  # same-direction users are handled by their current position
         predicted = now[yielding, None, :2] + times[None, :, None] * now[yielding, None, 3:5]  # (Jc, T, 2)
         points = np.concatenate([now[:, :2], predicted.reshape(-1, 2)])
@@ -65,7 +70,9 @@ def nearest_obstacle(
         s_p = np.full(len(points), -np.inf)
         d_p = np.full(len(points), np.inf)
         if near.any():
-            s_p[near], d_p[near] = agent.path.project(points[near], (agent.s - 5.0, agent.s + LOOKAHEAD + 10.0))
+            s_p[near], d_p[near] = agent.path.project(
+                points[near], (agent.s - 5.0, agent.s + LOOKAHEAD + 10.0)
+            )
         sizes = np.array([agents[j].size for j in owners])
         # Along the path a same-direction user extends by half its length, a crossing one by its diagonal.
         half_extent = np.where(owner_crossing, 0.5 * np.hypot(sizes[:, 0], sizes[:, 1]), 0.5 * sizes[:, 0])
@@ -80,7 +87,9 @@ def nearest_obstacle(
             best_gap = gap[k]
             if is_now[k]:
                 heading = agent.path.pose_at(np.asarray(s_p[k]))[2]
-                best_speed = max(0.0, boxes[owners[k], 3] * np.cos(heading) + boxes[owners[k], 4] * np.sin(heading))
+                best_speed = max(
+                    0.0, boxes[owners[k], 3] * np.cos(heading) + boxes[owners[k], 4] * np.sin(heading)
+                )
     if plan is not None and not agent.driver.ignores_lights:
         for s_stop, group in agent.stop_lines:
             gap = s_stop - agent.s - agent.front
@@ -107,8 +116,11 @@ def idm_acceleration(agent: Agent, gap: float, lead_speed: float, time: float) -
     desired = min(desired, np.sqrt(driver.max_lateral_accel / max(curvature, 1e-4)))
     free = 1.0 - (v / max(desired, 0.1)) ** 4
     if np.isfinite(gap):
-        dynamic = driver.min_gap + v * driver.headway + v * (v - lead_speed) / (
-            2.0 * np.sqrt(driver.max_accel * driver.comfort_decel))
+        dynamic = (
+            driver.min_gap
+            + v * driver.headway
+            + v * (v - lead_speed) / (2.0 * np.sqrt(driver.max_accel * driver.comfort_decel))
+        )
         interaction = (max(dynamic, driver.min_gap) / max(gap, 0.1)) ** 2
     else:
         interaction = 0.0
@@ -118,8 +130,14 @@ def idm_acceleration(agent: Agent, gap: float, lead_speed: float, time: float) -
     return float(np.clip(accel, -driver.max_decel, driver.max_accel))
 
 
-def step_agents(agents: list[Agent], time: float, dt: float, plan: SignalPlan | None,
-                yield_horizon: float, ego_behaviour=None) -> np.ndarray:
+def step_agents(
+    agents: list[Agent],
+    time: float,
+    dt: float,
+    plan: SignalPlan | None,
+    yield_horizon: float,
+    ego_behaviour=None,
+) -> np.ndarray:
     """Advance every path agent by dt; returns the boxes (N, 5) at `time` (before the step)."""
     boxes = box_states(agents, time)
     accels = {}

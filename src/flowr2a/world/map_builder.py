@@ -36,7 +36,9 @@ class Lane:
     def __post_init__(self):
         if self.polygon is None:
             half = 0.5 * self.width
-            self.polygon = strip_polygon(offset_polyline(self.centerline, half), offset_polyline(self.centerline, -half))
+            self.polygon = strip_polygon(
+                offset_polyline(self.centerline, half), offset_polyline(self.centerline, -half)
+            )
 
 
 @dataclass
@@ -60,7 +62,7 @@ class MapLayout:
     stop_setback: float  # m before a signalised connector where drivers stop (clear of the crosswalk)
     route_options: list[tuple[list[str], str]]  # (route roadblocks, ego roadblock) an ego may follow
 
-    def transform(self, angle: float, shift: np.ndarray) -> "MapLayout":
+    def transform(self, angle: float, shift: np.ndarray) -> MapLayout:
         """Rigidly move the whole layout (global frames are arbitrary; this catches frame bugs)."""
         rot = rotation(angle)
 
@@ -86,7 +88,9 @@ class MapLayout:
             centerlines.append(lane.centerline)
             limits.append(lane.speed_limit)
         extra = [(rb, MapLayer.ROADBLOCK, ring) for rb, ring in self.roadblock_polygons.items()]
-        extra += [(f"intersection_{i}", MapLayer.INTERSECTION, ring) for i, ring in enumerate(self.intersections)]
+        extra += [
+            (f"intersection_{i}", MapLayer.INTERSECTION, ring) for i, ring in enumerate(self.intersections)
+        ]
         extra += [(f"crosswalk_{i}", MapLayer.CROSSWALK, ring) for i, ring in enumerate(self.crosswalks)]
         for name, layer, ring in extra:
             ids.append(name)
@@ -158,8 +162,12 @@ def build_road(cfg: MapConfig, rng: np.random.Generator, curved: bool) -> MapLay
         i = int(np.clip(s + 100.0, 0, len(divider) - 2))
         tangent = divider[i + 1] - divider[i]
         normal = np.array([-tangent[1], tangent[0]]) / np.linalg.norm(tangent)
-        crossings.append(Crossing(divider[i] - normal * (n_fwd * width + cfg.sidewalk_offset),
-                                  divider[i] + normal * (n_back * width + cfg.sidewalk_offset)))
+        crossings.append(
+            Crossing(
+                divider[i] - normal * (n_fwd * width + cfg.sidewalk_offset),
+                divider[i] + normal * (n_back * width + cfg.sidewalk_offset),
+            )
+        )
     return MapLayout(
         scene_type="curve" if curved else "straight",
         lanes=lanes,
@@ -185,10 +193,14 @@ def _turn_of(angle_in: float, angle_out: float) -> str:
 def build_junction(cfg: MapConfig, rng: np.random.Generator, num_arms: int) -> MapLayout:
     width = rng.uniform(*cfg.lane_width)
     limit = rng.uniform(*cfg.speed_limit)
-    angles = np.deg2rad([0.0, 90.0, 180.0, 270.0][:num_arms]) if num_arms == 4 else np.deg2rad([0.0, 90.0, 180.0])
+    angles = (
+        np.deg2rad([0.0, 90.0, 180.0, 270.0][:num_arms]) if num_arms == 4 else np.deg2rad([0.0, 90.0, 180.0])
+    )
     counts = [
-        (int(rng.integers(cfg.forward_lanes[0], cfg.forward_lanes[1] + 1)),
-         int(rng.integers(cfg.oncoming_lanes[0], cfg.oncoming_lanes[1] + 1)))
+        (
+            int(rng.integers(cfg.forward_lanes[0], cfg.forward_lanes[1] + 1)),
+            int(rng.integers(cfg.oncoming_lanes[0], cfg.oncoming_lanes[1] + 1)),
+        )
         for _ in angles
     ]
     # Arms facing each other share lane counts, so straight connectors line up.
@@ -217,10 +229,21 @@ def build_junction(cfg: MapConfig, rng: np.random.Generator, num_arms: int) -> M
         mid = (radius + 1.0 + 0.5 * cfg.crosswalk_width) * u
         reach_r, reach_l = n_out * width, n_in * width
         half = 0.5 * cfg.crosswalk_width
-        crosswalks.append(np.array([mid - normal * reach_r - u * half, mid - normal * reach_r + u * half,
-                                    mid + normal * reach_l + u * half, mid + normal * reach_l - u * half]))
-        crossings.append(Crossing(mid - normal * (reach_r + cfg.sidewalk_offset),
-                                  mid + normal * (reach_l + cfg.sidewalk_offset)))
+        crosswalks.append(
+            np.array(
+                [
+                    mid - normal * reach_r - u * half,
+                    mid - normal * reach_r + u * half,
+                    mid + normal * reach_l + u * half,
+                    mid + normal * reach_l - u * half,
+                ]
+            )
+        )
+        crossings.append(
+            Crossing(
+                mid - normal * (reach_r + cfg.sidewalk_offset), mid + normal * (reach_l + cfg.sidewalk_offset)
+            )
+        )
     hull = np.asarray(edge_corners)
     hull = hull[ConvexHull(hull).vertices]
     signalised = rng.random() >= cfg.unsignalised_probability
@@ -240,15 +263,26 @@ def build_junction(cfg: MapConfig, rng: np.random.Generator, num_arms: int) -> M
                 reach = 0.45 * np.linalg.norm(end - start)
                 centre = bezier(start, start + reach * d_in, end - reach * d_out, end, spacing=0.5)
                 group = (a % 2 if num_arms == 4 else int(a == 1)) if signalised else None
-                lane = Lane(f"conn_{a}_{b}_{i}", MapLayer.LANE_CONNECTOR, centre, width, block, limit,
-                            turn=turn, light_group=group)
+                lane = Lane(
+                    f"conn_{a}_{b}_{i}",
+                    MapLayer.LANE_CONNECTOR,
+                    centre,
+                    width,
+                    block,
+                    limit,
+                    turn=turn,
+                    light_group=group,
+                )
                 lanes[lane.id] = lane
                 roadblocks[block].append(lane.id)
                 inbound[a][i].successors.append(lane.id)
                 lane.successors.append(outbound[b][j].id)
             route_options.append(([f"arm{a}_in", block, f"arm{b}_out"], f"arm{a}_in"))
-    intersection = _junction_area(hull, [lane for lane in lanes.values() if lane.layer == MapLayer.LANE_CONNECTOR],
-                                  cfg.junction_kerb_margin)
+    intersection = _junction_area(
+        hull,
+        [lane for lane in lanes.values() if lane.layer == MapLayer.LANE_CONNECTOR],
+        cfg.junction_kerb_margin,
+    )
     return MapLayout(
         scene_type="intersection_4way" if num_arms == 4 else "intersection_t",
         lanes=lanes,
@@ -268,8 +302,14 @@ def _junction_area(hull: np.ndarray, connectors: list[Lane], margin: float) -> n
     so that a car turning on a connector keeps its corners on the drivable area (a kerb radius, not a chamfer)."""
     area = shapely.Polygon(hull)
     for lane in connectors:
-        area = area.union(shapely.LineString(lane.centerline).buffer(0.5 * lane.width + margin, cap_style="flat"))
-    area = shapely.Polygon(area.exterior) if area.geom_type == "Polygon" else shapely.Polygon(area.convex_hull.exterior)
+        area = area.union(
+            shapely.LineString(lane.centerline).buffer(0.5 * lane.width + margin, cap_style="flat")
+        )
+    area = (
+        shapely.Polygon(area.exterior)
+        if area.geom_type == "Polygon"
+        else shapely.Polygon(area.convex_hull.exterior)
+    )
     ring = np.asarray(area.simplify(0.05).exterior.coords)[:-1]
     return ring
 

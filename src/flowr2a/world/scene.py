@@ -136,11 +136,9 @@ class Scene:
         np.savez_compressed(path, **arrays)
 
     @classmethod
-    def load(cls, path: str | Path) -> "Scene":
+    def load(cls, path: str | Path) -> Scene:
         with np.load(path, allow_pickle=False) as data:
-            map_kwargs = {
-                f.name: data[f"road_map.{f.name}"] for f in dataclasses.fields(RoadMap)
-            }
+            map_kwargs = {f.name: data[f"road_map.{f.name}"] for f in dataclasses.fields(RoadMap)}
             map_kwargs["polygon_ids"] = tuple(str(s) for s in map_kwargs["polygon_ids"])
             kwargs = {}
             for field in dataclasses.fields(cls):

@@ -48,8 +48,14 @@ def count_modes(trajectories: np.ndarray, epdms: np.ndarray, cfg: StatsConfig) -
     return int(fcluster(linkage(good, method="single"), t=cfg.mode_distance, criterion="distance").max())
 
 
-def scene_record(scene: Scene, trajectories: np.ndarray, generic: ScoreResult, human: ScoreResult,
-                 constant: ScoreResult, cfg: StatsConfig) -> dict:
+def scene_record(
+    scene: Scene,
+    trajectories: np.ndarray,
+    generic: ScoreResult,
+    human: ScoreResult,
+    constant: ScoreResult,
+    cfg: StatsConfig,
+) -> dict:
     """One row of statistics for one scene."""
     steps = first_violation_steps(generic)
     progress_rank = np.argsort(np.argsort(generic.progress)) / max(1, len(generic.progress) - 1)

@@ -35,8 +35,17 @@ def make_ego(layout: MapLayout, chain: list[str], cfg: WorldConfig, rng: np.rand
         start_s = max(5.0, entry - rng.uniform(15.0, 95.0))
     else:
         start_s = rng.uniform(60.0, 110.0)
-    ego = Agent("ego", ObjectType.VEHICLE, EGO_SIZE.copy(), path=path, s=start_s,
-                speed=driver.desired_speed * rng.uniform(0.4, 1.0), front=EGO_FRONT, driver=driver, stop_lines=stops)
+    ego = Agent(
+        "ego",
+        ObjectType.VEHICLE,
+        EGO_SIZE.copy(),
+        path=path,
+        s=start_s,
+        speed=driver.desired_speed * rng.uniform(0.4, 1.0),
+        front=EGO_FRONT,
+        driver=driver,
+        stop_lines=stops,
+    )
     lanes = layout.roadblocks[first.roadblock]
     own = lanes.index(chain[0])
     offsets = [(own - j) * first.width for j in range(len(lanes))] if len(chain) == 1 else [0.0]
@@ -55,8 +64,9 @@ def _free(position_s: float, taken: list[float], gap: float) -> bool:
     return all(abs(position_s - t) > gap for t in taken)
 
 
-def populate(layout: MapLayout, ego: Agent, ego_chain: list[str], cfg: WorldConfig,
-             rng: np.random.Generator) -> list[Agent]:
+def populate(
+    layout: MapLayout, ego: Agent, ego_chain: list[str], cfg: WorldConfig, rng: np.random.Generator
+) -> list[Agent]:
     """Every non-ego road user, placed without overlaps with the ego or each other."""
     traffic = cfg.traffic
     agents: list[Agent] = []
@@ -79,8 +89,18 @@ def populate(layout: MapLayout, ego: Agent, ego_chain: list[str], cfg: WorldConf
                 driver.brake_time = rng.uniform(2.0, 9.0)
                 driver.brake_speed = driver.desired_speed * rng.uniform(0.0, 0.4)
             path, stops = lane_path(layout, ego_chain)
-            agents.append(Agent(new_id("veh"), ObjectType.VEHICLE, sample_size(ObjectType.VEHICLE, rng), path=path,
-                                s=lead_s, speed=min(ego.speed, driver.desired_speed), driver=driver, stop_lines=stops))
+            agents.append(
+                Agent(
+                    new_id("veh"),
+                    ObjectType.VEHICLE,
+                    sample_size(ObjectType.VEHICLE, rng),
+                    path=path,
+                    s=lead_s,
+                    speed=min(ego.speed, driver.desired_speed),
+                    driver=driver,
+                    stop_lines=stops,
+                )
+            )
             agents[-1].front = 0.5 * agents[-1].size[0]
             taken[ego_lane].append(lead_s)
 
@@ -97,9 +117,19 @@ def populate(layout: MapLayout, ego: Agent, ego_chain: list[str], cfg: WorldConf
             path, stops = lane_path(layout, chain)
             driver = sample_driver(traffic, lane.speed_limit, rng)
             size = sample_size(ObjectType.VEHICLE, rng)
-            agents.append(Agent(new_id("veh"), ObjectType.VEHICLE, size, path=path, s=s,
-                                speed=driver.desired_speed * rng.uniform(0.5, 1.0), front=0.5 * size[0],
-                                driver=driver, stop_lines=stops))
+            agents.append(
+                Agent(
+                    new_id("veh"),
+                    ObjectType.VEHICLE,
+                    size,
+                    path=path,
+                    s=s,
+                    speed=driver.desired_speed * rng.uniform(0.5, 1.0),
+                    front=0.5 * size[0],
+                    driver=driver,
+                    stop_lines=stops,
+                )
+            )
 
     rightmost = [layout.lanes[ids[-1]] for rb, ids in layout.roadblocks.items() if not rb.startswith("conn")]
     for _ in range(int(rng.integers(traffic.parked_vehicles[0], traffic.parked_vehicles[1] + 1))):
@@ -112,7 +142,9 @@ def populate(layout: MapLayout, ego: Agent, ego_chain: list[str], cfg: WorldConf
         size = sample_size(ObjectType.VEHICLE, rng)
         path = lane_path(layout, [lane.id])[0]
         offset = -(0.5 * lane.width - 0.5 * size[1] + rng.uniform(0.2, 0.6))  # mostly on the kerb side
-        agents.append(Agent(new_id("parked"), ObjectType.VEHICLE, size, pose=path.pose_at(np.asarray(s), offset)))
+        agents.append(
+            Agent(new_id("parked"), ObjectType.VEHICLE, size, pose=path.pose_at(np.asarray(s), offset))
+        )
 
     if rng.random() < traffic.static_obstacle_probability:
         lane = layout.lanes[ego_lane] if rng.random() < 0.5 else lanes[int(rng.integers(len(lanes)))]
@@ -121,7 +153,9 @@ def populate(layout: MapLayout, ego: Agent, ego_chain: list[str], cfg: WorldConf
         if _free(s, taken[lane.id], 8.0):
             taken[lane.id].append(s)
             path = lane_path(layout, [lane.id])[0]
-            kind = ObjectType(rng.choice([ObjectType.TRAFFIC_CONE, ObjectType.BARRIER, ObjectType.GENERIC_OBJECT]))
+            kind = ObjectType(
+                rng.choice([ObjectType.TRAFFIC_CONE, ObjectType.BARRIER, ObjectType.GENERIC_OBJECT])
+            )
             count = 4 if kind == ObjectType.TRAFFIC_CONE else 1
             lateral = rng.uniform(-0.8, 0.8)
             for k in range(count):
@@ -134,16 +168,32 @@ def populate(layout: MapLayout, ego: Agent, ego_chain: list[str], cfg: WorldConf
         crossing = layout.crossings[int(rng.integers(len(layout.crossings)))]
         start, end = (crossing.start, crossing.end) if rng.random() < 0.5 else (crossing.end, crossing.start)
         jitter = rng.normal(0.0, 0.7, 2)
-        agents.append(Agent(new_id("ped"), ObjectType.PEDESTRIAN, sample_size(ObjectType.PEDESTRIAN, rng),
-                            start=start + jitter, end=end + jitter, walk_speed=rng.uniform(1.0, 1.6),
-                            walk_time=rng.uniform(-4.0, 10.0)))
+        agents.append(
+            Agent(
+                new_id("ped"),
+                ObjectType.PEDESTRIAN,
+                sample_size(ObjectType.PEDESTRIAN, rng),
+                start=start + jitter,
+                end=end + jitter,
+                walk_speed=rng.uniform(1.0, 1.6),
+                walk_time=rng.uniform(-4.0, 10.0),
+            )
+        )
     if rng.random() < traffic.jaywalker_probability:  # someone stepping out in front of the ego
         ahead = ego.path.pose_at(np.asarray(ego.s + rng.uniform(25.0, 60.0)))
         normal = np.array([-np.sin(ahead[2]), np.cos(ahead[2])])
         side = rng.choice([-1.0, 1.0])
-        agents.append(Agent(new_id("ped"), ObjectType.PEDESTRIAN, sample_size(ObjectType.PEDESTRIAN, rng),
-                            start=ahead[:2] + side * 7.0 * normal, end=ahead[:2] - side * 7.0 * normal,
-                            walk_speed=rng.uniform(1.2, 2.0), walk_time=rng.uniform(1.0, 7.0)))
+        agents.append(
+            Agent(
+                new_id("ped"),
+                ObjectType.PEDESTRIAN,
+                sample_size(ObjectType.PEDESTRIAN, rng),
+                start=ahead[:2] + side * 7.0 * normal,
+                end=ahead[:2] - side * 7.0 * normal,
+                walk_speed=rng.uniform(1.2, 2.0),
+                walk_time=rng.uniform(1.0, 7.0),
+            )
+        )
 
     if rng.random() < traffic.bicycle_probability:
         lane = rightmost[int(rng.integers(len(rightmost)))]
@@ -154,7 +204,18 @@ def populate(layout: MapLayout, ego: Agent, ego_chain: list[str], cfg: WorldConf
             path, stops = lane_path(layout, chain)
             driver = sample_driver(traffic, rng.uniform(3.0, 6.0), rng)
             size = sample_size(ObjectType.BICYCLE, rng)
-            agents.append(Agent(new_id("bike"), ObjectType.BICYCLE, size, path=path, s=s, speed=driver.desired_speed,
-                                lateral=-(0.5 * lane.width - 0.7), front=0.5 * size[0], driver=driver,
-                                stop_lines=stops))
+            agents.append(
+                Agent(
+                    new_id("bike"),
+                    ObjectType.BICYCLE,
+                    size,
+                    path=path,
+                    s=s,
+                    speed=driver.desired_speed,
+                    lateral=-(0.5 * lane.width - 0.7),
+                    front=0.5 * size[0],
+                    driver=driver,
+                    stop_lines=stops,
+                )
+            )
     return agents
