@@ -64,6 +64,8 @@ def summarise(records: list[dict], stats: StatsConfig) -> dict:
             },
             "scenes_with_2plus_modes": float(np.mean([r["modes"] >= 2 for r in rows])),
             "mean_modes": float(np.mean([r["modes"] for r in rows])),
+            "scenes_with_2plus_maneuvers": float(np.mean([r["maneuvers"] >= 2 for r in rows])),
+            "mean_maneuvers": float(np.mean([r["maneuvers"] for r in rows])),
             "human_pdms": float(np.mean([r["human_pdms"] for r in rows])),
             "cv_pdms": float(np.mean([r["cv_pdms"] for r in rows])),
             "human_epdms": float(np.mean([r["human_epdms"] for r in rows])),
@@ -85,6 +87,8 @@ def write_markdown(summary: dict, path: Path, command: str) -> None:
         *[f"fail_{n}" for n in (*HARD, "any_hard")],
         "scenes_with_2plus_modes",
         "mean_modes",
+        "scenes_with_2plus_maneuvers",
+        "mean_maneuvers",
         "human_pdms",
         "cv_pdms",
         "human_epdms",
@@ -147,12 +151,12 @@ def plot(records: list[dict], summary: dict, path: Path) -> None:
         ylim=(0, 1),
     )
     modes = np.array([r["modes"] for r in records])
-    axes[2].hist(modes, bins=np.arange(0, modes.max() + 2) - 0.5, color="tab:green")
-    axes[2].set(
-        title="distinct good actions per scene",
-        xlabel="modes (EPDMS >= threshold, endpoint clusters)",
-        ylabel="scenes",
-    )
+    maneuvers = np.array([r["maneuvers"] for r in records])
+    top = max(modes.max(), maneuvers.max()) + 1
+    axes[2].hist([modes, maneuvers], bins=np.arange(0, top + 1) - 0.5, color=["tab:green", "tab:purple"],
+                 label=["endpoint clusters", "maneuver classes (lane x stop/go)"])
+    axes[2].set(title="distinct good actions per scene (EPDMS >= threshold)", xlabel="count", ylabel="scenes")
+    axes[2].legend()
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)

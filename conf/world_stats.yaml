@@ -13,5 +13,7 @@ stats:
   good_threshold: 0.8
   mode_distance: 4.0
   progress_bins: 5
+  lane_width: 3.5
+  stopped_speed: 1.0
 out_dir: reports/world_stats  # tables (Markdown + JSON) and figures; an existing folder is refused
 overwrite: false

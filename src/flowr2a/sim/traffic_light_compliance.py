@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from flowr2a.sim.map_index import _segments_cross
+from flowr2a.sim.geometry import rectangles_intersect
 from flowr2a.sim.map_queries import EgoAreas, SceneMap
 from flowr2a.world.scene import Scene
 
@@ -29,33 +29,41 @@ def red_light_violations(
         if not len(traj):
             continue
         st = steps[s]
-        corner_in = scene_map.bits_of_polygon(areas.corner_bits[traj, st], m).any(axis=-1)
-        box = corners[traj, st]  # (C, 4, 2)
-        hit = corner_in | _vertex_in_box(ring, box) | _edges_cross(ring, box)
-        touching[traj[hit], st[hit]] = True
+        inside = scene_map.bits_of_polygon(areas.corner_bits[traj, st], m).any(axis=-1)
+        touching[traj[inside], st[inside]] = True
+        rest = np.flatnonzero(~inside)
+        hit = _boundary_touches_box(ring, corners[traj[rest], st[rest]])
+        touching[traj[rest[hit]], st[rest[hit]]] = True
     return touching
 
 
-def _vertex_in_box(ring: np.ndarray, box: np.ndarray) -> np.ndarray:
-    """(C,) any ring vertex inside or on the closed rectangle box (C, 4, 2) [FL, RL, RR, FR]."""
-    origin = box[:, 1]  # RL
-    along = box[:, 0] - box[:, 1]  # RL -> FL
-    across = box[:, 2] - box[:, 1]  # RL -> RR
-    rel = ring[None] - origin[:, None]  # (C, V, 2)
-    a = (rel * along[:, None]).sum(-1) / (along**2).sum(-1)[:, None]
-    b = (rel * across[:, None]).sum(-1) / (across**2).sum(-1)[:, None]
-    return ((a >= 0) & (a <= 1) & (b >= 0) & (b <= 1)).any(axis=1)
+def _boundary_touches_box(ring: np.ndarray, box: np.ndarray) -> np.ndarray:
+    """(C,) whether any ring edge touches the closed rectangle box (C, 4, 2) [FL, RL, RR, FR].
 
-
-def _edges_cross(ring: np.ndarray, box: np.ndarray) -> np.ndarray:
-    """(C,) any box edge properly crosses any ring edge."""
-    ring_a, ring_b = ring, np.roll(ring, -1, axis=0)
+    With no box corner inside the ring, the two shapes meet exactly when some edge meets the box. A box
+    can only meet an edge whose nearest vertex lies within (box circumradius + longest edge / 2) of the
+    box centre, which leaves few (box, edge) pairs for the exact separating-axis test.
+    """
+    a, b = ring, np.roll(ring, -1, axis=0)
+    mid, half = 0.5 * (a + b), 0.5 * np.linalg.norm(b - a, axis=1)
+    heading = np.arctan2(b[:, 1] - a[:, 1], b[:, 0] - a[:, 0])
+    centre = box.mean(axis=1)  # (C, 2)
+    radius = np.linalg.norm(box[:, 0] - centre, axis=-1)
+    gap = np.linalg.norm(centre[:, None] - mid[None], axis=-1)  # (C, V)
+    pair_box, pair_edge = np.nonzero(gap <= (radius[:, None] + half[None]))
+    if not len(pair_box):
+        return np.zeros(len(box), dtype=bool)
+    forward = box[pair_box, 0] - box[pair_box, 1]  # RL -> FL
+    side = box[pair_box, 0] - box[pair_box, 3]  # FR -> FL
+    extent = np.stack([0.5 * np.linalg.norm(forward, axis=-1), 0.5 * np.linalg.norm(side, axis=-1)], -1)
+    meets = rectangles_intersect(
+        centre[pair_box],
+        np.arctan2(forward[:, 1], forward[:, 0]),
+        extent,
+        mid[pair_edge],
+        heading[pair_edge],
+        np.stack([half[pair_edge], np.zeros(len(pair_edge))], -1),
+    )
     out = np.zeros(len(box), dtype=bool)
-    for i in range(4):
-        p, q = box[:, i], box[:, (i + 1) % 4]
-        c, v = len(box), len(ring)
-        crosses = _segments_cross(
-            np.repeat(p, v, 0), np.repeat(q, v, 0), np.tile(ring_a, (c, 1)), np.tile(ring_b, (c, 1))
-        )
-        out |= crosses.reshape(c, v).any(axis=1)
+    out[pair_box[meets]] = True
     return out

@@ -14,6 +14,7 @@ import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 
 from flowr2a.sim.result import ScoreResult
+from flowr2a.world.geometry import Path
 from flowr2a.world.scene import Scene
 
 HARD = ("nc", "dac", "ddc", "tlc", "ttc")
@@ -24,6 +25,8 @@ class StatsConfig:
     good_threshold: float = 0.8  # EPDMS of a "good" action
     mode_distance: float = 4.0  # m between endpoints of two different good actions
     progress_bins: int = 5
+    lane_width: float = 3.5  # m, to name the lane of an endpoint relative to the route
+    stopped_speed: float = 1.0  # m/s at 4 s below which an action "stops"
 
 
 def constant_velocity_plan(scene: Scene) -> np.ndarray:
@@ -48,6 +51,22 @@ def count_modes(trajectories: np.ndarray, epdms: np.ndarray, cfg: StatsConfig) -
     return int(fcluster(linkage(good, method="single"), t=cfg.mode_distance, criterion="distance").max())
 
 
+def maneuver_classes(scene: Scene, trajectories: np.ndarray, epdms: np.ndarray, cfg: StatsConfig) -> int:
+    """Distinct kinds of good action: (lane relative to the route at 4 s) x (stopped or moving at 4 s).
+
+    Endpoint clusters chain a continuum of speeds into one mode; these classes instead separate the
+    choices a planner must make -- keep the lane or change it, go or stop (e.g. yield or pass).
+    """
+    good = epdms >= cfg.good_threshold
+    if not good.any():
+        return 0
+    end = scene.poses_to_global(trajectories[good, -1])
+    _, lateral = Path(scene.road_map.route_centerline).project(end[:, :2])
+    lane = np.round(lateral / cfg.lane_width).astype(int)
+    moving = np.linalg.norm(trajectories[good, -1, :2] - trajectories[good, -2, :2], axis=1) / 0.1 > cfg.stopped_speed
+    return len(set(zip(lane.tolist(), moving.tolist())))
+
+
 def scene_record(
     scene: Scene,
     trajectories: np.ndarray,
@@ -69,6 +88,7 @@ def scene_record(
         "fail_any_hard": float(hard_fail.mean()),
         "steps": steps,
         "modes": count_modes(trajectories, generic.epdms, cfg),
+        "maneuvers": maneuver_classes(scene, trajectories, generic.epdms, cfg),
         "good_share": float((generic.epdms >= cfg.good_threshold).mean()),
         "progress_rank": progress_rank,
         "hard_fail": hard_fail,
