@@ -209,6 +209,8 @@ def test_objects_overlapping_the_ego_at_t0_are_removed(scorer):
     stuck = {"type": VEHICLE, "states": constant_velocity(2.0, EGO_Y, vx=10.0)}
     r = scorer(make_scene([stuck]), straight_plan(10.0)[None])
     assert one(r, "nc") == 1.0 and one(r, "ttc") == 1.0
+    # v1 keeps it: the front bumper touches it from step 0 on
+    assert one(r, "nc_v1") == 0.0 and one(r, "ttc_v1") == 0.0 and one(r, "pdms") == 0.0
 
 
 def test_extended_comfort_with_the_previous_frame(scorer):

@@ -10,6 +10,7 @@ tracker:
   r_lateral: 1.0
   horizon: 10
   jerk_penalty: 0.0001
+  navsim_jerk_matrix: true  # NAVSIM's banded-matrix quirk in the velocity fit (false: true first differences)
   curvature_rate_penalty: 0.01
   initial_curvature_penalty: 1.0e-10
   stopping_proportional_gain: 0.5

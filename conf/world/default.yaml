@@ -39,6 +39,7 @@ traffic:
   idm_max_decel: 8.0
   yield_horizon: 3.0
   max_lateral_accel: 3.0
+  lateral_jitter: 0.15
 
 expert:
   speed_factor: [0.8, 1.08]

@@ -52,7 +52,10 @@ def safety_masked_progress(ep: np.ndarray, nc: np.ndarray, ttc: np.ndarray) -> n
 def pdms(m: dict, config: ScorerConfig) -> np.ndarray:
     w_ep, w_ttc, w_c = config.pdms_weights
     return (
-        m["nc"] * m["dac"] * (w_ep * m["ep_v1"] + w_ttc * m["ttc_v1"] + w_c * m["c"]) / (w_ep + w_ttc + w_c)
+        m["nc_v1"]
+        * m["dac"]
+        * (w_ep * m["ep_v1"] + w_ttc * m["ttc_v1"] + w_c * m["c"])
+        / (w_ep + w_ttc + w_c)
     )
 
 

@@ -29,9 +29,13 @@ class Tracks:
     valid: np.ndarray  # (S, K)
     stopped: np.ndarray  # (K,) identity record: static type or speed <= threshold
     collision_value: np.ndarray  # (K,) NC value of an at-fault hit: 0 agents, 0.5 static objects
+    removed: np.ndarray  # (K,) tracks dropped for touching the ego at t0
 
     @classmethod
-    def from_scene(cls, scene: Scene, initial: np.ndarray, config: ScorerConfig) -> Tracks:
+    def from_scene(
+        cls, scene: Scene, initial: np.ndarray, config: ScorerConfig, remove_t0_overlap: bool = True
+    ) -> Tracks:
+        """remove_t0_overlap: NAVSIM v2 drops the tracks touching the ego at t0 from all steps; v1 keeps them."""
         states, valid = scene.object_states, scene.object_valid.copy()
         half = 0.5 * scene.object_sizes[:, :2]
         k = len(scene.object_track_ids)
@@ -50,6 +54,7 @@ class Tracks:
             )
             & valid[0]
         )
+        overlap &= remove_t0_overlap
         valid[:, overlap] = False
         first = np.where(valid.any(0), valid.argmax(0), 0)  # first step each track is seen
         identity = states[first, np.arange(k)]
@@ -62,6 +67,7 @@ class Tracks:
             valid=valid,
             stopped=~is_agent | (speed <= config.stopped_speed_threshold),
             collision_value=np.where(is_agent, 0.0, 0.5),
+            removed=overlap,
         )
 
 

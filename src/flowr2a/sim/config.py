@@ -40,6 +40,9 @@ class TrackerConfig:
     r_lateral: float = 1.0
     horizon: int = 10
     jerk_penalty: float = 1e-4
+    # NAVSIM's velocity fit penalises -a_i (and a_{M-2} - a_{M-3} in its last row) instead of true first
+    # differences: its banded-matrix helper overwrites the +1 band [QUIRK]. False: textbook differences.
+    navsim_jerk_matrix: bool = True
     curvature_rate_penalty: float = 1e-2
     initial_curvature_penalty: float = 1e-10
     stopping_proportional_gain: float = 0.5

@@ -9,6 +9,7 @@ import numpy as np
 # Scalar metrics, each (P,). Names follow NAVSIM's sub-scores.
 SCALAR_METRICS = (
     "nc",  # no at-fault collision {0, 0.5, 1}
+    "nc_v1",  # v1: the same without dropping tracks that touch the ego at t0
     "dac",  # drivable area compliance {0, 1}
     "ddc",  # driving direction compliance, v2 (intersections excluded) {0, 0.5, 1}
     "ddc_v1",  # v1 form (no intersection exclusion; weight 0 in PDMS)
@@ -34,6 +35,7 @@ SCALAR_METRICS = (
 @dataclass
 class ScoreResult:
     nc: np.ndarray
+    nc_v1: np.ndarray
     dac: np.ndarray
     ddc: np.ndarray
     ddc_v1: np.ndarray

@@ -54,7 +54,14 @@ def _scene_context(scene: Scene, config: ScorerConfig) -> dict:
             f"scene {scene.token} has {scene.num_steps} object steps; at least "
             f"{config.tracker.num_steps + 1} are needed"
         )
-    return {**_CACHE[key], "tracks": Tracks.from_scene(scene, scene.ego_state, config)}
+    tracks = Tracks.from_scene(scene, scene.ego_state, config)
+    # v1 keeps tracks that touch the ego at t0; only then does it need a track set of its own.
+    tracks_v1 = (
+        Tracks.from_scene(scene, scene.ego_state, config, remove_t0_overlap=False)
+        if tracks.removed.any()
+        else None
+    )
+    return {**_CACHE[key], "tracks": tracks, "tracks_v1": tracks_v1}
 
 
 def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, context: dict) -> dict:
@@ -70,8 +77,16 @@ def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, cont
     ttc_pass = ttc_violations(contacts, config.ttc_offsets, 0, last, states, pts, areas, tracks, config)
     v2_limit = last - max(config.ttc_offsets)
     in_v2 = ttc_pass.step <= v2_limit
+    nc_v1, ttc_v1_pass = nc, ttc_pass
+    if context["tracks_v1"] is not None:
+        tracks_v1 = context["tracks_v1"]
+        contacts_v1 = find_contacts(states, pts["centre"], pts["forward"], tracks_v1, offsets, config)
+        nc_v1, _ = no_at_fault_collisions(contacts_v1, states, pts, areas, tracks_v1, config)
+        ttc_v1_pass = ttc_violations(
+            contacts_v1, config.ttc_offsets, 0, last, states, pts, areas, tracks_v1, config
+        )
     ttc_v1 = np.ones(n)
-    ttc_v1[ttc_pass.traj] = 0.0
+    ttc_v1[ttc_v1_pass.traj] = 0.0
     ttc = np.ones(n)
     ttc[ttc_pass.traj[in_v2]] = 0.0
     first_ttc = np.full(n, np.iinfo(np.int64).max)
@@ -105,6 +120,7 @@ def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, cont
     off_lane = context["deviation"].farther_than(centre.reshape(-1, 2)).reshape(n, t_count)
     return {
         "nc": nc,
+        "nc_v1": nc_v1,
         "collision_step": collision_step,
         "dac": np.where(areas.non_drivable.any(axis=1), 0.0, 1.0),
         "ddc": direction_compliance(areas.oncoming & ~areas.centre_in_intersection),
@@ -177,7 +193,7 @@ def score(
         else np.full(len(states), np.nan)
     )
     gate_v2 = m["nc"] * m["dac"] * m["ddc"] * m["tlc"]
-    gate_v1 = m["nc"] * m["dac"]
+    gate_v1 = m["nc_v1"] * m["dac"]
     m["ep"] = aggregate.ego_progress(
         m["progress"],
         gate_v2,
@@ -187,7 +203,7 @@ def score(
         v1=False,
     )
     m["ep_v1"] = aggregate.ego_progress(
-        m["progress"], gate_v1, ref["progress"], ref["nc"] * ref["dac"], config, v1=True
+        m["progress"], gate_v1, ref["progress"], ref["nc_v1"] * ref["dac"], config, v1=True
     )
     m["ep_safe"] = aggregate.safety_masked_progress(m["ep"], m["nc"], m["ttc"])
     m["pdms"] = aggregate.pdms(m, config)

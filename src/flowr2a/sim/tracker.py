@@ -6,6 +6,8 @@ unknown is the initial value, the rest are per-step increments integrated with d
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 
 from flowr2a.sim.config import TrackerConfig
@@ -21,12 +23,19 @@ def _integrator(num: int, dt: float) -> np.ndarray:
     return operator
 
 
-def _first_difference(num: int) -> np.ndarray:
-    """(num - 2, num) differences of the increments z_1..z_{num-1}; zero column for z_0."""
+def jerk_matrix(num: int, navsim_quirk: bool) -> np.ndarray:
+    """(num - 2, num) penalty rows over z = (v_0, a_0 .. a_{num-2}); zero column for v_0.
+
+    True first differences a_{i+1} - a_i, or NAVSIM's banded matrix, whose second assignment overwrites
+    the +1 band: -a_i in every row and +a_{num-2} in the last row only [QUIRK, batch_lqr_utils].
+    """
     diff = np.zeros((num - 2, num))
     rows = np.arange(num - 2)
     diff[rows, rows + 1] = -1.0
-    diff[rows, rows + 2] = 1.0
+    if navsim_quirk:
+        diff[num - 3, num - 1] = 1.0
+    else:
+        diff[rows, rows + 2] = 1.0
     return diff
 
 
@@ -56,7 +65,7 @@ def fit_profiles(ref: np.ndarray, cfg: TrackerConfig) -> tuple[np.ndarray, np.nd
     delta_xy = np.diff(ref[:, :, :2], axis=1)  # (P, M, 2)
     # |(cos h, sin h)| = 1, so the normal matrix of the velocity fit is the same for every trajectory.
     along = delta_xy[..., 0] * np.cos(heading) + delta_xy[..., 1] * np.sin(heading)  # (P, M)
-    diff = _first_difference(num)
+    diff = jerk_matrix(num, cfg.navsim_jerk_matrix)
     normal_v = dt**2 * lower.T @ lower + cfg.jerk_penalty * diff.T @ diff  # (M, M)
     solve_v = np.linalg.solve(normal_v, dt * lower.T)  # (M, M)
     velocity = (along @ solve_v.T) @ lower.T  # (P, M)
@@ -70,6 +79,32 @@ def fit_profiles(ref: np.ndarray, cfg: TrackerConfig) -> tuple[np.ndarray, np.nd
     diagonal[:, -1] -= smooth
     curvature = solve_tridiagonal(diagonal, -smooth, dt * velocity * delta_heading)
     return velocity, curvature
+
+
+@lru_cache(maxsize=4)
+def _horizon_sums(n: int) -> dict:
+    """Constant sums over the LQR horizon j = 0..n-1 (pairs i < j) used by the closed-form composition."""
+    i, j = np.meshgrid(np.arange(n), np.arange(n), indexing="ij")
+    pair = i < j
+    later = [(np.arange(n) > m) for m in range(n)]  # j > i, per i
+    t = np.array([np.arange(n)[mask].sum() for mask in later], dtype=float)  # sum of j > i
+    count = np.array([mask.sum() for mask in later], dtype=float)  # number of j > i
+    idx = np.arange(n, dtype=float)
+    return {
+        "j": idx.sum(),
+        "jj": (idx**2).sum(),
+        "index": idx,
+        "pairs": pair.sum(),
+        "i+j": (i + j)[pair].sum(),
+        "ij": (i * j)[pair].sum(),
+        "i": i[pair].sum(),
+        "i(i+j)": (i * (i + j))[pair].sum(),
+        "iij": (i * i * j)[pair].sum(),
+        # d0 = -dt^2 sum_i kappa_i (v + i d) sum_{j > i} (v + j d)
+        "later": count,
+        "later_mixed": t + idx * count,
+        "later_ij": idx * t,
+    }
 
 
 def lqr_commands(
@@ -100,23 +135,22 @@ def lqr_commands(
     heading_error = wrap_angle(state[:, HEADING] - h_r)
     steering = state[:, STEERING]
     # Compose the N linearised steps A_j = [[1, a_j, 0], [0, 1, b_j], [0, 0, 1]] (a_j = v_j dt, b_j = a_j / L,
-    # v_j = v + j dt accel) in closed form: Phi stays unit upper triangular, and every entry of Phi, of the
-    # input response Gamma and of the drift is a (prefix) sum over the horizon -- cumulative sums over
-    # (P, N) arrays instead of N sequential 3x3 products.
-    j = np.arange(horizon)
-    v_j = speed[:, None] + (j * dt)[None] * accel[:, None]  # (P, N)
-    a = v_j * dt
-    b = a / wheelbase
-    before = lambda x: np.cumsum(x, axis=1) - x
-    phi01, phi12 = a.sum(1), b.sum(1)
-    phi02 = (a * before(b)).sum(1)
-    g1_steps = b * (j * dt)[None]  # b_j times Gamma_2 before step j
-    g1 = g1_steps.sum(1)
-    g0 = (a * before(g1_steps)).sum(1)
+    # v_j = v + j dt accel) in closed form: Phi stays unit upper triangular and every entry of Phi, of the
+    # input response Gamma and of the drift is a sum over i < j of products of terms linear in j -- so each
+    # is a quadratic form in (v, dt accel) with constant coefficients (see `_horizon_sums`).
+    k = _horizon_sums(horizon)
+    s, d = speed, dt * accel
+    s2, sd, d2 = s * s, s * d, d * d
+    phi01 = dt * (horizon * s + k["j"] * d)
+    phi12 = phi01 / wheelbase
+    phi02 = dt**2 / wheelbase * (k["pairs"] * s2 + k["i+j"] * sd + k["ij"] * d2)
+    g1 = dt**2 / wheelbase * (k["j"] * s + k["jj"] * d)
+    g0 = dt**3 / wheelbase * (k["i"] * s2 + k["i(i+j)"] * sd + k["iij"] * d2)
     g2 = horizon * dt
-    kick = -v_j * curvature * dt  # (P, N) curvature drift of the heading error
-    d1 = kick.sum(1)
-    d0 = (a * before(kick)).sum(1)
+    d1 = -dt * (curvature.sum(1) * s + (curvature @ k["index"]) * d)
+    d0 = -(dt**2) * (
+        (curvature @ k["later"]) * s2 + (curvature @ k["later_mixed"]) * sd + (curvature @ k["later_ij"]) * d2
+    )
     free0 = lateral + phi01 * heading_error + phi02 * steering + d0
     free1 = wrap_angle(heading_error + phi12 * steering + d1)
     free2 = wrap_angle(steering)

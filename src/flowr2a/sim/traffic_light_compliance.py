@@ -49,8 +49,8 @@ def _boundary_touches_box(ring: np.ndarray, box: np.ndarray) -> np.ndarray:
     heading = np.arctan2(b[:, 1] - a[:, 1], b[:, 0] - a[:, 0])
     centre = box.mean(axis=1)  # (C, 2)
     radius = np.linalg.norm(box[:, 0] - centre, axis=-1)
-    gap = np.linalg.norm(centre[:, None] - mid[None], axis=-1)  # (C, V)
-    pair_box, pair_edge = np.nonzero(gap <= (radius[:, None] + half[None]))
+    gap2 = (centre[:, None, 0] - mid[None, :, 0]) ** 2 + (centre[:, None, 1] - mid[None, :, 1]) ** 2  # (C, V)
+    pair_box, pair_edge = np.nonzero(gap2 <= (radius[:, None] + half[None]) ** 2)
     if not len(pair_box):
         return np.zeros(len(box), dtype=bool)
     forward = box[pair_box, 0] - box[pair_box, 1]  # RL -> FL

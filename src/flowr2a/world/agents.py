@@ -59,6 +59,8 @@ class Agent:
     end: np.ndarray | None = None
     walk_speed: float = 0.0
     walk_time: float = 0.0
+    walked: float = 0.0  # m along the line so far (walkers wait while a vehicle is in their way)
+    walking: bool = False
     # Static objects and parked vehicles.
     pose: np.ndarray | None = None
 

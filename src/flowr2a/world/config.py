@@ -60,6 +60,7 @@ class TrafficConfig:
     idm_max_decel: float = 8.0
     yield_horizon: float = 3.0  # s: agents yield to others predicted to enter their corridor
     max_lateral_accel: float = 3.0  # m/s^2 in curves
+    lateral_jitter: float = 0.15  # m, std of a vehicle's offset from its lane centre
 
 
 @dataclass(frozen=True)

@@ -10,9 +10,11 @@ from __future__ import annotations
 import numpy as np
 
 from flowr2a.world.agents import Agent
+from flowr2a.world.scene import ObjectType
 from flowr2a.world.traffic_lights import GREEN, RED, YELLOW, SignalPlan
 
 LOOKAHEAD = 70.0  # m along the path in which obstacles count
+WALKER_CLEARANCE = 0.5  # m a pedestrian keeps from a vehicle's box before stepping on
 CURVE_PREVIEW = 4.0  # s of travel over which drivers look for curves
 PREDICTION_TIMES = np.array([0.5, 1.0, 1.5, 2.0, 2.5, 3.0])
 
@@ -33,13 +35,9 @@ def box_states(agents: list[Agent], time: float) -> np.ndarray:
                 agent.speed * np.sin(h),
             )
         elif agent.kind == "walker":
-            direction = agent.end - agent.start
-            distance = np.linalg.norm(direction)
-            walked = np.clip((time - agent.walk_time) * agent.walk_speed, 0.0, distance)
-            moving = 0.0 < (time - agent.walk_time) * agent.walk_speed < distance
-            unit = direction / distance
-            xy = agent.start + walked * unit
-            v = unit * agent.walk_speed * moving
+            unit = (agent.end - agent.start) / np.linalg.norm(agent.end - agent.start)
+            xy = agent.start + agent.walked * unit
+            v = unit * agent.walk_speed * agent.walking
             out[n] = (xy[0], xy[1], np.arctan2(unit[1], unit[0]), v[0], v[1])
         else:
             out[n, :3] = agent.pose
@@ -130,6 +128,27 @@ def idm_acceleration(agent: Agent, gap: float, lead_speed: float, time: float) -
     return float(np.clip(accel, -driver.max_decel, driver.max_accel))
 
 
+def step_walker(walker: Agent, agents: list[Agent], boxes: np.ndarray, time: float, dt: float) -> None:
+    """Walk on along the line unless the next position is within WALKER_CLEARANCE of a vehicle's box."""
+    distance = float(np.linalg.norm(walker.end - walker.start))
+    walker.walking = False
+    if time < walker.walk_time or walker.walked >= distance:
+        return
+    unit = (walker.end - walker.start) / distance
+    ahead = walker.start + min(distance, walker.walked + walker.walk_speed * dt) * unit
+    for other, box in zip(agents, boxes):
+        if other.kind != "path" or other.type == ObjectType.PEDESTRIAN:
+            continue
+        dx, dy = ahead - box[:2]
+        along = abs(dx * np.cos(box[2]) + dy * np.sin(box[2]))
+        across = abs(-dx * np.sin(box[2]) + dy * np.cos(box[2]))
+        margin = WALKER_CLEARANCE + 0.5 * walker.size[1]
+        if along <= 0.5 * other.size[0] + margin and across <= 0.5 * other.size[1] + margin:
+            return  # wait for it
+    walker.walked = min(distance, walker.walked + walker.walk_speed * dt)
+    walker.walking = True
+
+
 def step_agents(
     agents: list[Agent],
     time: float,
@@ -148,6 +167,9 @@ def step_agents(
         accels[i] = idm_acceleration(agent, gap, lead_speed, time)
         if ego_behaviour is not None and agent.track_id == "ego":
             ego_behaviour.update_lateral(agent, agents, boxes, time, dt)
+    for agent in agents:
+        if agent.kind == "walker":
+            step_walker(agent, agents, boxes, time, dt)
     for i, accel in accels.items():
         agent = agents[i]
         agent.accel = accel

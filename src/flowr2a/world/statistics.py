@@ -63,7 +63,10 @@ def maneuver_classes(scene: Scene, trajectories: np.ndarray, epdms: np.ndarray, 
     end = scene.poses_to_global(trajectories[good, -1])
     _, lateral = Path(scene.road_map.route_centerline).project(end[:, :2])
     lane = np.round(lateral / cfg.lane_width).astype(int)
-    moving = np.linalg.norm(trajectories[good, -1, :2] - trajectories[good, -2, :2], axis=1) / 0.1 > cfg.stopped_speed
+    moving = (
+        np.linalg.norm(trajectories[good, -1, :2] - trajectories[good, -2, :2], axis=1) / 0.1
+        > cfg.stopped_speed
+    )
     return len(set(zip(lane.tolist(), moving.tolist())))
 
 

@@ -60,6 +60,16 @@ def make_ego(layout: MapLayout, chain: list[str], cfg: WorldConfig, rng: np.rand
     return ego, behaviour, deviations
 
 
+def _jitter(traffic, rng: np.random.Generator) -> float:
+    """Drivers are never exactly on the lane centre (exact collinearity also makes NAVSIM's unclipped
+    arccos angle tests NaN, a case real logs do not produce)."""
+    return float(
+        np.clip(
+            rng.normal(0.0, traffic.lateral_jitter), -2 * traffic.lateral_jitter, 2 * traffic.lateral_jitter
+        )
+    )
+
+
 def _free(position_s: float, taken: list[float], gap: float) -> bool:
     return all(abs(position_s - t) > gap for t in taken)
 
@@ -102,6 +112,7 @@ def populate(
                 )
             )
             agents[-1].front = 0.5 * agents[-1].size[0]
+            agents[-1].lateral = _jitter(traffic, rng)
             taken[ego_lane].append(lead_s)
 
     lanes = [lane for lane in layout.lanes.values() if lane.layer == MapLayer.LANE]
@@ -126,6 +137,7 @@ def populate(
                     s=s,
                     speed=driver.desired_speed * rng.uniform(0.5, 1.0),
                     front=0.5 * size[0],
+                    lateral=_jitter(traffic, rng),
                     driver=driver,
                     stop_lines=stops,
                 )

@@ -135,7 +135,7 @@ class _TrackObservation:
 class _ReferenceObjects:
     """Per-step object boxes (log replay), with the t0-overlap removal and per-track identity records."""
 
-    def __init__(self, scene: Scene, ego_polygon_t0: Polygon):
+    def __init__(self, scene: Scene, ego_polygon_t0: Polygon, remove_t0_overlap: bool = True):
         states = np.asarray(scene.object_states, dtype=np.float64)
         valid = np.asarray(scene.object_valid, dtype=bool)
         sizes = np.asarray(scene.object_sizes, dtype=np.float64)
@@ -156,9 +156,9 @@ class _ReferenceObjects:
                 step_boxes[k] = _box_polygon(x, y, h, sizes[k, 0], sizes[k, 1])
             boxes.append(step_boxes)
 
-        # v2 rule (applied to every metric here): drop tracks overlapping the ego at t0, from all steps.
+        # v2 rule: drop tracks overlapping the ego at t0, from all steps (v1 keeps them).
         self.removed = set()
-        if self.num_steps > 0:
+        if self.num_steps > 0 and remove_t0_overlap:
             for k, poly in boxes[0].items():
                 if poly.intersects(ego_polygon_t0):
                     self.removed.add(k)
@@ -546,12 +546,15 @@ def _evaluate(
     config: ScorerConfig,
     history: np.ndarray | None,
     full: bool = True,
+    objects_v1: _ReferenceObjects | None = None,
 ) -> dict:
     """Every per-proposal metric except EP / EC / aggregates. `full=False`: multipliers and progress only."""
     n_steps = config.tracker.num_steps
     ego = _ego_steps(states, world_map, config)
     out = {}
     out["nc"], out["collision_step"] = _no_at_fault_collision(ego, objects, config)
+    objects_v1 = objects_v1 or objects
+    out["nc_v1"] = _no_at_fault_collision(ego, objects_v1, config)[0]
     out["dac"] = _drivable_area_compliance(ego)
     out["ddc"] = _driving_direction_compliance(ego, config, exclude_intersections=True)
     out["tlc"] = _traffic_light_compliance(ego, scene, world_map)
@@ -566,7 +569,7 @@ def _evaluate(
     v2 = _ttc_pass(ego, objects, config, range(n_steps - max_offset + 1), offsets)
     out["ttc"] = 0.0 if v2 else 1.0
     out["ttc_step"] = min(v2) if v2 else -1
-    v1 = _ttc_pass(ego, objects, config, range(n_steps + 1), offsets)
+    v1 = _ttc_pass(ego, objects_v1, config, range(n_steps + 1), offsets)
     out["ttc_v1"] = 0.0 if v1 else 1.0
 
     timed = _ttc_pass(ego, objects, config, range(1, n_steps + 1), config.ttc_time_offsets)
@@ -676,12 +679,15 @@ def score_reference(
     world_map = _ReferenceMap(scene)
     _, t0_corners = _ego_corners(initial_state(scene), config)  # the logged ego footprint at t0
     objects = _ReferenceObjects(scene, Polygon(t0_corners))
+    objects_v1 = _ReferenceObjects(scene, Polygon(t0_corners), remove_t0_overlap=False)
     history = _history_states(scene, config)
 
     states = np.stack([simulate_reference(scene, trajs[p], config) for p in range(num)])
-    evals = [_evaluate(states[p], scene, world_map, objects, config, history, full=True) for p in range(num)]
+    evals = [
+        _evaluate(states[p], scene, world_map, objects, config, history, True, objects_v1) for p in range(num)
+    ]
     ref_states = simulate_reference(scene, reference_plan, config)
-    ref_eval = _evaluate(ref_states, scene, world_map, objects, config, None, full=False)
+    ref_eval = _evaluate(ref_states, scene, world_map, objects, config, None, False, objects_v1)
 
     def column(name, dtype=np.float64):
         return np.array([e[name] for e in evals], dtype=dtype)
@@ -689,9 +695,10 @@ def score_reference(
     nc, dac, ddc, tlc = column("nc"), column("dac"), column("ddc"), column("tlc")
     progress = column("progress")
     mult_v2 = nc * dac * ddc * tlc
-    mult_v1 = nc * dac
+    nc_v1 = column("nc_v1")
+    mult_v1 = nc_v1 * dac
     ref_mult_v2 = ref_eval["nc"] * ref_eval["dac"] * ref_eval["ddc"] * ref_eval["tlc"]
-    ref_mult_v1 = ref_eval["nc"] * ref_eval["dac"]
+    ref_mult_v1 = ref_eval["nc_v1"] * ref_eval["dac"]
 
     # ---- EP
     ep = np.zeros(num)
@@ -741,9 +748,9 @@ def score_reference(
     if config.human_filter:
         human_plan = validate_poses(scene.human_poses, config, "scene.human_poses")
         human_states = simulate_reference(scene, human_plan, config)
-        human = _evaluate(human_states, scene, world_map, objects, config, None, full=True)
+        human = _evaluate(human_states, scene, world_map, objects, config, None, True, objects_v1)
         h_mult_v2 = human["nc"] * human["dac"] * human["ddc"] * human["tlc"]
-        h_mult_v1 = human["nc"] * human["dac"]
+        h_mult_v1 = human["nc_v1"] * human["dac"]
         h_ep, _ = _ego_progress([human["progress"]], [h_mult_v2], [h_mult_v1], config)
         human["ep"] = float(h_ep[0])
         for name in filtered:
@@ -760,6 +767,7 @@ def score_reference(
 
     return ScoreResult(
         nc=nc,
+        nc_v1=nc_v1,
         dac=dac,
         ddc=ddc,
         ddc_v1=column("ddc_v1"),

@@ -118,10 +118,13 @@ def fit_profiles(ref: np.ndarray, config: ScorerConfig) -> tuple[np.ndarray, np.
         a_mat[2 * k + 1] = dt * math.sin(headings[k]) * cum[k]
         target[2 * k] = disp[k, 0]
         target[2 * k + 1] = disp[k, 1]
-    diff_op = np.zeros((m - 2, m))  # first differences of the accelerations
+    diff_op = np.zeros((m - 2, m))  # "jerk" rows over the accelerations
     for i in range(m - 2):
         diff_op[i, 1 + i] = -1.0
-        diff_op[i, 2 + i] = 1.0
+        if not tracker.navsim_jerk_matrix:
+            diff_op[i, 2 + i] = 1.0
+    if tracker.navsim_jerk_matrix:  # NAVSIM's banded matrix keeps only the last +1 [QUIRK]
+        diff_op[m - 3, m - 1] = 1.0
     lhs = a_mat.T @ a_mat + tracker.jerk_penalty * diff_op.T @ diff_op
     z = np.linalg.pinv(lhs) @ a_mat.T @ target
     velocity = cum @ z  # (M,)
