@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flowr2a.sim.config import ScorerConfig
-from flowr2a.sim.geometry import rectangles_intersect, relative_angle
+from flowr2a.sim.geometry import rectangles_intersect, relative_angle, separated_axes_overlap
 from flowr2a.sim.state import HEADING, VX, VY
 from flowr2a.world.scene import AGENT_TYPES, Scene
 
@@ -113,34 +113,54 @@ def find_contacts(states, centre, forward, tracks: Tracks, offsets, config: Scor
     ego_y = (centre[..., 1] - origin[1] + shift * forward[..., 1]).astype(np.float32)
     track_x = (track_centre[..., 0] - origin[0]).astype(np.float32)
     track_y = (track_centre[..., 1] - origin[1]).astype(np.float32)
-    reach_sum = (
-        (ego_radius + 0.01 + shift).astype(np.float32)[..., None] + track_radius.astype(np.float32)[None]
-    ) ** 2
-    gap_x = ego_x[..., None] - track_x[None]  # (N, T, K)
-    gap_y = ego_y[..., None] - track_y[None]
-    gap_x *= gap_x
-    gap_y *= gap_y
-    gap_x += gap_y
-    traj, step, track = np.nonzero(gap_x <= reach_sum)
+    ego_r = (ego_radius + 0.01 + shift).astype(np.float32)  # (N, T)
+    track_r = track_radius.astype(np.float32)  # (T, K)
+    # Coarse: which (trajectory, track) pairs come near each other at all over the horizon (boxes of the
+    # swept circles); fine: circle tests over the steps of those pairs only.
+    seen = track_x < 1e8
+    t_lo_x = np.where(seen, track_x - track_r, np.inf).min(0)
+    t_hi_x = np.where(seen, track_x + track_r, -np.inf).max(0)
+    t_lo_y = np.where(seen, track_y - track_r, np.inf).min(0)
+    t_hi_y = np.where(seen, track_y + track_r, -np.inf).max(0)
+    near = (
+        ((ego_x - ego_r).min(1)[:, None] <= t_hi_x[None])
+        & ((ego_x + ego_r).max(1)[:, None] >= t_lo_x[None])
+        & ((ego_y - ego_r).min(1)[:, None] <= t_hi_y[None])
+        & ((ego_y + ego_r).max(1)[:, None] >= t_lo_y[None])
+    )  # (N, K)
+    pair_traj, pair_track = np.nonzero(near)
+    gap_x = ego_x[pair_traj] - track_x[:, pair_track].T  # (M, T)
+    gap_y = ego_y[pair_traj] - track_y[:, pair_track].T
+    reach = ego_r[pair_traj] + track_r[:, pair_track].T
+    pair, step = np.nonzero(gap_x * gap_x + gap_y * gap_y <= reach * reach)
+    traj, track = pair_traj[pair], pair_track[pair]
     hit = np.zeros((len(traj), len(offsets)), dtype=bool)
     extent = np.array([vehicle.half_length, 0.5 * vehicle.width])
     track_circle = np.linalg.norm(tracks.half_extent, axis=-1)[track]  # (C,)
     cand_centre, cand_forward = centre[traj, step], forward[traj, step]  # gathered once for every offset
-    cand_speed, cand_heading = speed[traj, step], states[traj, step, HEADING]
+    cand_speed = speed[traj, step]
+    track_cos, track_sin = np.cos(tracks.heading), np.sin(tracks.heading)  # (S, K)
+    limit2 = (ego_radius + track_circle) ** 2
+    half_length, half_width = extent
     for o, offset in enumerate(offsets):
         target = np.minimum(step + offset, steps_total - 1)
-        ok = (step + offset < steps_total) & tracks.valid[target, track]
-        other = tracks.centre[target, track]
-        moved = cand_centre + (cand_speed * offset * dt)[:, None] * cand_forward
-        ok &= ((moved - other) ** 2).sum(-1) <= (ego_radius + track_circle) ** 2
+        shift = cand_speed * (offset * dt)
+        dx = tracks.centre[target, track, 0] - (cand_centre[:, 0] + shift * cand_forward[:, 0])
+        dy = tracks.centre[target, track, 1] - (cand_centre[:, 1] + shift * cand_forward[:, 1])
+        ok = (step + offset < steps_total) & tracks.valid[target, track] & (dx * dx + dy * dy <= limit2)
         idx = np.flatnonzero(ok)
-        hit[idx, o] = rectangles_intersect(
-            moved[idx],
-            cand_heading[idx],
-            np.broadcast_to(extent, (len(idx), 2)),
-            other[idx],
-            tracks.heading[target[idx], track[idx]],
-            tracks.half_extent[track[idx]],
+        tgt, tk = target[idx], track[idx]
+        hit[idx, o] = separated_axes_overlap(
+            dx[idx],
+            dy[idx],
+            cand_forward[idx, 0],
+            cand_forward[idx, 1],
+            half_length,
+            half_width,
+            track_cos[tgt, tk],
+            track_sin[tgt, tk],
+            tracks.half_extent[tk, 0],
+            tracks.half_extent[tk, 1],
         )
     return Contacts(traj, step, track, hit, tuple(offsets))
 

@@ -37,14 +37,29 @@ def rectangles_intersect(c1, h1, e1, c2, h2, e2) -> np.ndarray:
     """Closed oriented rectangles (centre (N, 2), heading (N,), half extents (N, 2)) intersect?
 
     Separating axis theorem over the four edge normals; touching counts as intersecting, as shapely's
-    `intersects` does. A half extent of 0 gives a segment (the front bumper). With delta = h2 - h1 every
-    cross projection is |cos delta| or |sin delta|, which keeps this a handful of flops per pair.
+    `intersects` does. A half extent of 0 gives a segment (the front bumper).
     """
-    dx, dy = c2[:, 0] - c1[:, 0], c2[:, 1] - c1[:, 1]
-    cos1, sin1, cos2, sin2 = np.cos(h1), np.sin(h1), np.cos(h2), np.sin(h2)
-    delta = h2 - h1
-    ac, as_ = np.abs(np.cos(delta)), np.abs(np.sin(delta))
-    a1, b1, a2, b2 = e1[:, 0], e1[:, 1], e2[:, 0], e2[:, 1]
+    return separated_axes_overlap(
+        c2[:, 0] - c1[:, 0],
+        c2[:, 1] - c1[:, 1],
+        np.cos(h1),
+        np.sin(h1),
+        e1[:, 0],
+        e1[:, 1],
+        np.cos(h2),
+        np.sin(h2),
+        e2[:, 0],
+        e2[:, 1],
+    )
+
+
+def separated_axes_overlap(dx, dy, cos1, sin1, a1, b1, cos2, sin2, a2, b2) -> np.ndarray:
+    """The SAT core on precomputed headings: centre offset (dx, dy), unit axes, half extents (a, b).
+
+    With delta = h2 - h1 every cross projection is |cos delta| or |sin delta|.
+    """
+    ac = np.abs(cos1 * cos2 + sin1 * sin2)
+    as_ = np.abs(sin2 * cos1 - cos2 * sin1)
     return (
         (np.abs(dx * cos1 + dy * sin1) <= a1 + a2 * ac + b2 * as_)
         & (np.abs(-dx * sin1 + dy * cos1) <= b1 + a2 * as_ + b2 * ac)
