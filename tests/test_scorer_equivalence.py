@@ -74,8 +74,8 @@ def test_batched_equals_reference_on_generated_scenes_large(scenes):
 def test_the_set_exercises_the_rules(scenes):
     """The comparison is only meaningful if hard constraints actually fail in it."""
     fails = {name: 0 for name in ("nc", "dac", "ddc", "tlc", "ttc")}
-    for i, scene in enumerate(scenes[:20]):
-        r = score(scene, trajectory_set(scene, 24, i))
+    for i, scene in enumerate(scenes):
+        r = score(scene, trajectory_set(scene, 128, i))
         for name in fails:
             fails[name] += int((getattr(r, name) < 1).sum())
     assert all(count > 0 for count in fails.values()), fails
