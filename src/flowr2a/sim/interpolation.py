@@ -47,6 +47,9 @@ def reference_poses(
     knots[:, 1:, 2] = h0 + poses[..., 2]
     knots[..., 2] = np.unwrap(knots[..., 2], axis=1)
 
+    if num_knots == num_steps:  # knots on the simulation grid: interpolation reproduces them
+        knots[..., 2] = wrap_angle(knots[..., 2])
+        return knots
     horizon = dt * num_steps
     knot_times = np.linspace(0.0, horizon, num_knots + 1)
     times = np.clip(np.arange(num_steps + 1) * dt, 0.0, horizon)
