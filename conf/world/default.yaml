@@ -38,6 +38,10 @@ traffic:
   idm_comfort_decel: 2.5
   idm_max_decel: 8.0
   yield_horizon: 3.0
+  yield_step: 0.5
+  obstacle_lookahead: 70.0
+  curve_preview: 4.0
+  walker_clearance: 0.5
   max_lateral_accel: 3.0
   lateral_jitter: 0.15
 

@@ -59,6 +59,10 @@ class TrafficConfig:
     idm_comfort_decel: float = 2.5
     idm_max_decel: float = 8.0
     yield_horizon: float = 3.0  # s: agents yield to others predicted to enter their corridor
+    yield_step: float = 0.5  # s between those predictions
+    obstacle_lookahead: float = 70.0  # m along the path in which obstacles count
+    curve_preview: float = 4.0  # s of travel over which drivers look for curves
+    walker_clearance: float = 0.5  # m a pedestrian keeps from a vehicle's box before stepping on
     max_lateral_accel: float = 3.0  # m/s^2 in curves
     lateral_jitter: float = 0.15  # m, std of a vehicle's offset from its lane centre
 

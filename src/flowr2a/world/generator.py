@@ -47,7 +47,7 @@ def run_log(
     ego_rear = np.zeros((steps, 5))  # x, y, heading, speed of the ego rear axle, lateral offset
     for k in range(steps):
         time = k * DT - WARMUP
-        boxes = step_agents(agents, time, DT, plan, cfg.traffic.yield_horizon, behaviour)
+        boxes = step_agents(agents, time, DT, plan, cfg.traffic, behaviour)
         record[k] = boxes
         ego = agents[0]
         # step_agents moved the agents already; the ego pose at `time` is the box minus the centre offset.

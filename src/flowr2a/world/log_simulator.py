@@ -10,13 +10,9 @@ from __future__ import annotations
 import numpy as np
 
 from flowr2a.world.agents import Agent
+from flowr2a.world.config import TrafficConfig
 from flowr2a.world.scene import ObjectType
 from flowr2a.world.traffic_lights import GREEN, RED, YELLOW, SignalPlan
-
-LOOKAHEAD = 70.0  # m along the path in which obstacles count
-WALKER_CLEARANCE = 0.5  # m a pedestrian keeps from a vehicle's box before stepping on
-CURVE_PREVIEW = 4.0  # s of travel over which drivers look for curves
-PREDICTION_TIMES = np.array([0.5, 1.0, 1.5, 2.0, 2.5, 3.0])
 
 
 def box_states(agents: list[Agent], time: float) -> np.ndarray:
@@ -45,7 +41,7 @@ def box_states(agents: list[Agent], time: float) -> np.ndarray:
 
 
 def nearest_obstacle(
-    i: int, agents: list[Agent], boxes: np.ndarray, time: float, plan: SignalPlan | None, yield_horizon: float
+    i: int, agents: list[Agent], boxes: np.ndarray, time: float, plan: SignalPlan | None, cfg: TrafficConfig
 ) -> tuple[float, float]:
     """(gap to the nearest obstacle ahead on agent i's corridor [m], its speed along the path [m/s])."""
     agent = agents[i]
@@ -56,7 +52,7 @@ def nearest_obstacle(
         path_heading = agent.path.pose_at(np.asarray(agent.s))[2]
         crossing = np.abs(np.angle(np.exp(1j * (now[:, 2] - path_heading)))) > np.deg2rad(30)
         moving = np.hypot(now[:, 3], now[:, 4]) > 0.3
-        times = PREDICTION_TIMES[yield_horizon >= PREDICTION_TIMES]
+        times = np.arange(1, int(cfg.yield_horizon / cfg.yield_step + 1e-9) + 1) * cfg.yield_step
         yielding = crossing & moving  # same-direction users are handled by their current position
         predicted = now[yielding, None, :2] + times[None, :, None] * now[yielding, None, 3:5]  # (Jc, T, 2)
         points = np.concatenate([now[:, :2], predicted.reshape(-1, 2)])
@@ -64,19 +60,19 @@ def nearest_obstacle(
         tau = np.concatenate([np.zeros(len(others)), np.tile(times, int(yielding.sum()))])
         owner_crossing = np.concatenate([crossing, np.ones(len(tau) - len(others), dtype=bool)])
         here = agent.path.pose_at(np.asarray(agent.s))[:2]
-        near = np.hypot(*(points - here).T) < LOOKAHEAD + 10.0
+        near = np.hypot(*(points - here).T) < cfg.obstacle_lookahead + 10.0
         s_p = np.full(len(points), -np.inf)
         d_p = np.full(len(points), np.inf)
         if near.any():
             s_p[near], d_p[near] = agent.path.project(
-                points[near], (agent.s - 5.0, agent.s + LOOKAHEAD + 10.0)
+                points[near], (agent.s - 5.0, agent.s + cfg.obstacle_lookahead + 10.0)
             )
         sizes = np.array([agents[j].size for j in owners])
         # Along the path a same-direction user extends by half its length, a crossing one by its diagonal.
         half_extent = np.where(owner_crossing, 0.5 * np.hypot(sizes[:, 0], sizes[:, 1]), 0.5 * sizes[:, 0])
         corridor = 0.5 * (agent.size[1] + sizes[:, 1]) + 0.3
         gap = s_p - agent.s - agent.front - half_extent
-        ahead = (s_p > agent.s) & (gap < LOOKAHEAD) & (np.abs(d_p - agent.lateral) < corridor)
+        ahead = (s_p > agent.s) & (gap < cfg.obstacle_lookahead) & (np.abs(d_p - agent.lateral) < corridor)
         # A predicted intrusion matters only where this agent could be by then.
         ahead &= (tau == 0) | (gap < agent.speed * tau + 12.0)
         is_now = tau == 0
@@ -91,7 +87,7 @@ def nearest_obstacle(
     if plan is not None and not agent.driver.ignores_lights:
         for s_stop, group in agent.stop_lines:
             gap = s_stop - agent.s - agent.front
-            if gap < -0.5 or gap > LOOKAHEAD:
+            if gap < -0.5 or gap > cfg.obstacle_lookahead:
                 continue
             state = plan.state(group, np.asarray(time))
             stoppable = agent.speed**2 / (2.0 * agent.driver.comfort_decel) < gap
@@ -103,13 +99,13 @@ def nearest_obstacle(
     return best_gap, best_speed
 
 
-def idm_acceleration(agent: Agent, gap: float, lead_speed: float, time: float) -> float:
+def idm_acceleration(agent: Agent, gap: float, lead_speed: float, time: float, curve_preview: float) -> float:
     driver = agent.driver
     desired = driver.desired_speed
     if driver.brake_time is not None and time >= driver.brake_time:
         desired = driver.brake_speed
     v = agent.speed
-    ahead = agent.s + np.linspace(0.0, max(10.0, CURVE_PREVIEW * v), 9)
+    ahead = agent.s + np.linspace(0.0, max(10.0, curve_preview * v), 9)
     curvature = float(np.abs(agent.path.curvature_at(ahead)).max())
     desired = min(desired, np.sqrt(driver.max_lateral_accel / max(curvature, 1e-4)))
     free = 1.0 - (v / max(desired, 0.1)) ** 4
@@ -128,8 +124,10 @@ def idm_acceleration(agent: Agent, gap: float, lead_speed: float, time: float) -
     return float(np.clip(accel, -driver.max_decel, driver.max_accel))
 
 
-def step_walker(walker: Agent, agents: list[Agent], boxes: np.ndarray, time: float, dt: float) -> None:
-    """Walk on along the line unless the next position is within WALKER_CLEARANCE of a vehicle's box."""
+def step_walker(
+    walker: Agent, agents: list[Agent], boxes: np.ndarray, time: float, dt: float, clearance: float
+) -> None:
+    """Walk on along the line unless the next position is within `clearance` of a vehicle's box."""
     distance = float(np.linalg.norm(walker.end - walker.start))
     walker.walking = False
     if time < walker.walk_time or walker.walked >= distance:
@@ -142,7 +140,7 @@ def step_walker(walker: Agent, agents: list[Agent], boxes: np.ndarray, time: flo
         dx, dy = ahead - box[:2]
         along = abs(dx * np.cos(box[2]) + dy * np.sin(box[2]))
         across = abs(-dx * np.sin(box[2]) + dy * np.cos(box[2]))
-        margin = WALKER_CLEARANCE + 0.5 * walker.size[1]
+        margin = clearance + 0.5 * walker.size[1]
         if along <= 0.5 * other.size[0] + margin and across <= 0.5 * other.size[1] + margin:
             return  # wait for it
     walker.walked = min(distance, walker.walked + walker.walk_speed * dt)
@@ -154,7 +152,7 @@ def step_agents(
     time: float,
     dt: float,
     plan: SignalPlan | None,
-    yield_horizon: float,
+    cfg: TrafficConfig,
     ego_behaviour=None,
 ) -> np.ndarray:
     """Advance every path agent by dt; returns the boxes (N, 5) at `time` (before the step)."""
@@ -163,13 +161,13 @@ def step_agents(
     for i, agent in enumerate(agents):
         if agent.kind != "path":
             continue
-        gap, lead_speed = nearest_obstacle(i, agents, boxes, time, plan, yield_horizon)
-        accels[i] = idm_acceleration(agent, gap, lead_speed, time)
+        gap, lead_speed = nearest_obstacle(i, agents, boxes, time, plan, cfg)
+        accels[i] = idm_acceleration(agent, gap, lead_speed, time, cfg.curve_preview)
         if ego_behaviour is not None and agent.track_id == "ego":
             ego_behaviour.update_lateral(agent, agents, boxes, time, dt)
     for agent in agents:
         if agent.kind == "walker":
-            step_walker(agent, agents, boxes, time, dt)
+            step_walker(agent, agents, boxes, time, dt, cfg.walker_clearance)
     for i, accel in accels.items():
         agent = agents[i]
         agent.accel = accel
