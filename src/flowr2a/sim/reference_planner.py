@@ -52,48 +52,52 @@ def _red_light_stops(scene: Scene, path: Path) -> list[float]:
     return stops
 
 
-def idm_rollout(scene: Scene, path: Path, target_speed: float, cfg: ReferencePlannerConfig) -> np.ndarray:
-    """(T, 3) global poses of an IDM ride along `path` from the ego's projection on it."""
-    s, _ = path.project(scene.ego_state[None, :2])
-    s, v = float(s[0]), float(scene.ego_state[3])
-    forecast = scene.object_states[0]
-    sizes = scene.object_sizes
-    stops = _red_light_stops(scene, path)
-    lead_gap, lead_speed = np.inf, 0.0
+def idm_rollouts(
+    scene: Scene, path: Path, target_speeds: np.ndarray, cfg: ReferencePlannerConfig
+) -> np.ndarray:
+    """(F, T, 3) global poses of IDM rides along `path` from the ego's projection, one per target speed."""
+    s0, _ = path.project(scene.ego_state[None, :2])
+    s = np.full(len(target_speeds), float(s0[0]))
+    v = np.full(len(target_speeds), float(scene.ego_state[3]))
+    forecast, sizes = scene.object_states[0], scene.object_sizes
+    stops = np.asarray(_red_light_stops(scene, path))
+    corridor = cfg.ego_half_width + 0.5 * sizes[:, 1]
+    lead_gap, lead_speed = np.full(len(s), np.inf), np.zeros(len(s))
     poses = []
     for step in range(cfg.horizon_steps):
         if step % cfg.lead_refresh_steps == 0:
-            time = step * cfg.dt
-            xy = forecast[:, :2] + time * forecast[:, 3:5]
-            lead_gap, lead_speed = np.inf, 0.0
-            if len(xy):
+            lead_gap, lead_speed = np.full(len(s), np.inf), np.zeros(len(s))
+            if len(forecast):  # the forecast does not depend on the speed: project it once for all riders
+                xy = forecast[:, :2] + step * cfg.dt * forecast[:, 3:5]
                 s_obj, d_obj = path.project(xy)
-                corridor = cfg.ego_half_width + 0.5 * sizes[:, 1]
-                ahead = (s_obj > s) & (np.abs(d_obj) < corridor)
-                gaps = s_obj - s - cfg.ego_front - 0.5 * sizes[:, 0]
-                if ahead.any():
-                    k = np.flatnonzero(ahead)[np.argmin(gaps[ahead])]
-                    heading = path.pose_at(np.asarray(s_obj[k]))[2]
-                    lead_gap = gaps[k]
-                    lead_speed = max(0.0, forecast[k, 3] * np.cos(heading) + forecast[k, 4] * np.sin(heading))
-            for stop in stops:
+                heading = path.pose_at(s_obj)[:, 2]
+                along = np.maximum(0.0, forecast[:, 3] * np.cos(heading) + forecast[:, 4] * np.sin(heading))
+                gaps = s_obj[None] - s[:, None] - cfg.ego_front - 0.5 * sizes[None, :, 0]  # (F, K)
+                gaps = np.where((s_obj[None] > s[:, None]) & (np.abs(d_obj) < corridor)[None], gaps, np.inf)
+                nearest = gaps.argmin(1)
+                lead_gap = gaps[np.arange(len(s)), nearest]
+                lead_speed = np.where(np.isfinite(lead_gap), along[nearest], 0.0)
+            for stop in stops:  # red lights at t0 are standing obstacles at the connector entry
                 gap = stop - s - cfg.ego_front
-                if -0.5 < gap < lead_gap:
-                    lead_gap, lead_speed = max(gap, 0.0), 0.0
+                closer = (gap > -0.5) & (gap < lead_gap)
+                lead_gap = np.where(closer, np.maximum(gap, 0.0), lead_gap)
+                lead_speed = np.where(closer, 0.0, lead_speed)
         desired = (
             cfg.min_gap
             + v * cfg.headway
             + v * (v - lead_speed) / (2 * np.sqrt(cfg.max_accel * cfg.max_decel))
         )
-        interaction = (
-            (max(desired, cfg.min_gap) / max(lead_gap, cfg.min_gap)) ** 2 if np.isfinite(lead_gap) else 0.0
-        )
-        accel = cfg.max_accel * (1 - (v / max(target_speed, 0.1)) ** cfg.exponent - interaction)
-        accel = float(np.clip(accel, -cfg.max_decel, cfg.max_accel))
-        v = max(0.0, v + accel * cfg.dt)
-        s += v * cfg.dt
-        poses.append(path.pose_at(np.asarray(s)))
-    return np.array(poses)
+        with np.errstate(divide="ignore"):
+            interaction = np.where(
+                np.isfinite(lead_gap),
+                (np.maximum(desired, cfg.min_gap) / np.maximum(lead_gap, cfg.min_gap)) ** 2,
+                0.0,
+            )
+        accel = cfg.max_accel * (1 - (v / np.maximum(target_speeds, 0.1)) ** cfg.exponent - interaction)
+        v = np.maximum(0.0, v + np.clip(accel, -cfg.max_decel, cfg.max_accel) * cfg.dt)
+        s = s + v * cfg.dt
+        poses.append(path.pose_at(s))
+    return np.stack(poses, axis=1)
 
 
 def plan_reference(scene: Scene, cfg: ReferencePlannerConfig | None = None) -> np.ndarray:
@@ -103,12 +107,13 @@ def plan_reference(scene: Scene, cfg: ReferencePlannerConfig | None = None) -> n
 
     cfg = cfg or ReferencePlannerConfig()
     limit = _speed_limit(scene, cfg)
-    proposals = []
-    for offset in cfg.lateral_offsets:
-        path = Path(offset_polyline(scene.road_map.route_centerline, offset))
-        for fraction in cfg.speed_fractions:
-            proposals.append(idm_rollout(scene, path, fraction * limit, cfg))
-    global_poses = np.array(proposals)  # (15, 40, 3)
+    speeds = np.asarray(cfg.speed_fractions) * limit
+    global_poses = np.concatenate(
+        [
+            idm_rollouts(scene, Path(offset_polyline(scene.road_map.route_centerline, offset)), speeds, cfg)
+            for offset in cfg.lateral_offsets
+        ]
+    )  # (paths x speeds, 40, 3)
     heading = np.angle(np.exp(1j * (global_poses[..., 2] - scene.ego_state[2])))
     ego = np.concatenate([scene.to_ego_frame(global_poses[..., :2]), heading[..., None]], axis=-1)
     # PDM-Closed scores its proposals together (one EP normaliser), with no history and no human filter.

@@ -112,15 +112,16 @@ class Path:
         if window is not None:
             first = min(max(0, int(np.searchsorted(self.s, window[0])) - 1), len(self.points) - 2)
             last = min(len(self.points) - 1, max(first + 1, int(np.searchsorted(self.s, window[1])) + 1))
-        start, end = self.points[first:last], self.points[first + 1 : last + 1]
-        seg = end - start  # (E, 2)
-        seg_len2 = (seg**2).sum(1)
-        rel = xy[:, None, :] - start[None]  # (N, E, 2)
-        u = np.clip((rel * seg[None]).sum(-1) / seg_len2[None], 0.0, 1.0)  # (N, E)
-        closest = start[None] + u[..., None] * seg[None]
-        dist2 = ((xy[:, None, :] - closest) ** 2).sum(-1)
+        start = self.points[first:last]
+        seg = self.points[first + 1 : last + 1] - start  # (E, 2)
+        seg_len2 = seg[:, 0] ** 2 + seg[:, 1] ** 2
+        rel_x = xy[:, 0, None] - start[None, :, 0]  # (N, E), components kept apart (no small-axis sums)
+        rel_y = xy[:, 1, None] - start[None, :, 1]
+        u = np.clip((rel_x * seg[:, 0] + rel_y * seg[:, 1]) / seg_len2, 0.0, 1.0)
+        off_x, off_y = rel_x - u * seg[:, 0], rel_y - u * seg[:, 1]
+        dist2 = off_x**2 + off_y**2
         best = dist2.argmin(1)
         rows = np.arange(len(xy))
         s = self.s[first + best] + u[rows, best] * np.sqrt(seg_len2[best])
-        cross = seg[best, 0] * rel[rows, best, 1] - seg[best, 1] * rel[rows, best, 0]
+        cross = seg[best, 0] * rel_y[rows, best] - seg[best, 1] * rel_x[rows, best]
         return s, np.sign(cross) * np.sqrt(dist2[rows, best])
