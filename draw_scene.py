@@ -9,7 +9,6 @@ writes the picture, the trajectories coloured by `metric`, to `out`.
 
 from __future__ import annotations
 
-import importlib.util
 import logging
 from pathlib import Path
 
@@ -29,7 +28,7 @@ log = logging.getLogger("draw_scene")
 
 
 # ====================================================================================================
-# THE SCORER USED FOR THE PICTURE: the one place to switch to the batched scorer once it exists.
+# The scorer used for the picture (the batched one; the reference scorer gives the same numbers, slowly).
 # ====================================================================================================
 def score_for_picture(scene: Scene, trajectories: np.ndarray) -> ScoreResult:
     """Score (P, 40, 3) ego-frame trajectories in `scene` with the batched scorer."""
@@ -59,17 +58,7 @@ def validate_config(cfg: DictConfig) -> WorldConfig:
 
 def make_picture(cfg: DictConfig) -> Path:
     world = validate_config(cfg)
-    # The reference planner (EP normaliser) lives in flowr2a.sim.reference_planner; without it the scene's
-    # reference plan stands still, which makes EP (and so EPDMS) 1 for any safe, progressing trajectory.
-    with_reference = importlib.util.find_spec("flowr2a.sim.reference_planner") is not None
-    if not with_reference:
-        log.warning(
-            "flowr2a.sim.reference_planner is not available: EP is normalised against a standing-"
-            "still reference plan"
-        )
-    scenes = generate_log(
-        world, int(cfg.seed), str(cfg.split), int(cfg.log_index), with_reference=with_reference
-    )
+    scenes = generate_log(world, int(cfg.seed), str(cfg.split), int(cfg.log_index))
     scene = scenes[int(cfg.frame)]
     speed = float(np.hypot(*scene.ego_state[3:5]))
     trajectories = motion_primitives(speed, int(cfg.num_trajectories), int(cfg.seed))

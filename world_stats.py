@@ -153,8 +153,12 @@ def plot(records: list[dict], summary: dict, path: Path) -> None:
     modes = np.array([r["modes"] for r in records])
     maneuvers = np.array([r["maneuvers"] for r in records])
     top = max(modes.max(), maneuvers.max()) + 1
-    axes[2].hist([modes, maneuvers], bins=np.arange(0, top + 1) - 0.5, color=["tab:green", "tab:purple"],
-                 label=["endpoint clusters", "maneuver classes (lane x stop/go)"])
+    axes[2].hist(
+        [modes, maneuvers],
+        bins=np.arange(0, top + 1) - 0.5,
+        color=["tab:green", "tab:purple"],
+        label=["endpoint clusters", "maneuver classes (lane x stop/go)"],
+    )
     axes[2].set(title="distinct good actions per scene (EPDMS >= threshold)", xlabel="count", ylabel="scenes")
     axes[2].legend()
     fig.tight_layout()
@@ -178,7 +182,7 @@ def main(cfg: DictConfig) -> None:
                         scene,
                         generic,
                         score(scene, generic, sim),
-                        score(scene, scene.human_future[None], sim),
+                        score(scene, scene.human_poses[None], sim),
                         score(scene, constant_velocity_plan(scene)[None], sim),
                         stats,
                     )

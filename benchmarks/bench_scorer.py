@@ -61,7 +61,7 @@ def main() -> None:
     print("-" * len(header))
     for name, scene in pick_scenes(args.seed).items():
         trajectories = motion_primitives(float(scene.ego_state[3]), args.trajectories, args.seed)
-        batched._CACHE.clear()
+        batched.clear_cache()
         cold, _ = time_call(batched.score, scene, trajectories)
         warm = statistics.median(
             time_call(batched.score, scene, trajectories)[0] for _ in range(args.repeats)

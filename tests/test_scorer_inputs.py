@@ -71,3 +71,40 @@ def test_scoring_is_deterministic_and_batch_independent():
         alone = score(scene, plans[i : i + 1])
         assert float(alone.epdms[0]) == float(together.epdms[i])
         np.testing.assert_array_equal(alone.states[0], together.states[i])
+
+
+def test_caches_follow_content_not_tokens():
+    """Two scenes with one token but different human futures must not share the human-filter result."""
+    scene = make_scene()
+    t = np.arange(1, 41) * 0.1
+    off_road = np.stack([10 * t, -3.0 * np.minimum(t, 1.0), np.zeros(40)], -1)
+    other_human = dataclasses.replace(scene, human_future=off_road)  # same token, same map
+    assert float(score(scene, off_road[None]).epdms[0]) == 0.0
+    assert float(score(other_human, off_road[None]).epdms[0]) > 0.3  # the human now fails DAC too
+    assert float(score(scene, off_road[None]).epdms[0]) == 0.0
+
+
+@pytest.mark.parametrize("scorer", SCORERS)
+def test_a_truncated_log_is_rejected(scorer):
+    scene = make_scene()
+    short = dataclasses.replace(scene, object_states=scene.object_states[:45], object_valid=scene.object_valid[:45],
+                                red_lights=scene.red_lights[:45], token="short")
+    with pytest.raises(ValueError, match="object steps; .*53"):
+        scorer(short, straight_plan(10.0)[None])
+
+
+def test_unsupported_configs_are_rejected():
+    from flowr2a.world.config import WorldConfig
+
+    with pytest.raises(ValueError, match="dt=0.2"):
+        ScorerConfig.from_dict({"tracker": {"dt": 0.2}})
+    with pytest.raises(ValueError, match="ttc_projection_stride"):
+        ScorerConfig(ttc_projection_stride=0)
+    with pytest.raises(ValueError, match="object_horizon_steps=30"):
+        WorldConfig.from_dict({"log": {"object_horizon_steps": 30}})
+
+
+def test_a_wide_lane_keeping_threshold_works():
+    config = dataclasses.replace(ScorerConfig(), lane_keeping_deviation=2.5)
+    r = score(make_scene(ego_y=-5.25 + 0.6), straight_plan(10.0)[None], config)
+    assert float(r.lk[0]) == 1.0

@@ -91,8 +91,14 @@ class DeviationGrid:
     Only cells near the line get a distance at all: everything else is far by construction.
     """
 
-    def __init__(self, centerline: Centerline, threshold: float, cell: float = 0.25, band: float = 2.0):
+    def __init__(self, centerline: Centerline, threshold: float, cell: float = 0.25):
+        if threshold <= 0:
+            raise ValueError(f"lane_keeping_deviation={threshold} must be > 0 m")
         self.centerline, self.threshold, self.cell = centerline, threshold, cell
+        half_diagonal = cell * np.sqrt(0.5)
+        # Unmarked cells must lie beyond threshold + half a diagonal: the stencil around each densified
+        # vertex (spacing <= 2 * half_max) reaches `band` up to a cell's rounding.
+        band = threshold + half_diagonal + 1.5 * cell + centerline.half_max + 0.25
         pts = centerline.points
         self.origin = pts.min(0) - band - cell
         self.shape = np.ceil((pts.max(0) + band + cell - self.origin) / cell).astype(int) + 1
@@ -106,14 +112,11 @@ class DeviationGrid:
             marked[base[:, 0] + dx, base[:, 1] + dy] = True
         cells = np.argwhere(marked)
         distance, _ = centerline.nearest(self.origin + (cells + 0.5) * cell)
-        half_diagonal = cell * np.sqrt(0.5)
         # 0: far, 1: near, 2: decide per point.
         self.state = np.zeros(tuple(self.shape), dtype=np.int8)
         self.state[cells[:, 0], cells[:, 1]] = np.where(
             distance < threshold - half_diagonal, 1, np.where(distance > threshold + half_diagonal, 0, 2)
         )
-        # A band cell must not be claimed far by a neighbour's distance: unmarked cells are > band - cell away.
-        assert band - cell > threshold + half_diagonal
 
     def farther_than(self, points: np.ndarray) -> np.ndarray:
         ij = np.floor((points - self.origin) / self.cell).astype(np.int64)

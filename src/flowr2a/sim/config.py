@@ -108,6 +108,16 @@ class ScorerConfig:
     def __post_init__(self):
         if self.ep_normalisation not in ("pairwise", "batch"):
             raise ValueError(f"ep_normalisation={self.ep_normalisation!r}; allowed: 'pairwise', 'batch'")
+        if (self.tracker.dt, self.tracker.num_steps) != (0.1, 40):
+            raise ValueError(
+                f"sim.tracker dt={self.tracker.dt}, num_steps={self.tracker.num_steps}: the scorer is built for "
+                "NAVSIM's 41 states at 0.1 s (dt=0.1, num_steps=40)"
+            )
+        if self.ttc_projection_stride < 1:
+            raise ValueError(f"sim.ttc_projection_stride={self.ttc_projection_stride} must be >= 1")
+        for name in ("ttc_horizon", "ttc_time_horizon"):
+            if getattr(self, name) <= 0:
+                raise ValueError(f"sim.{name}={getattr(self, name)} must be > 0 s (0 is always projected)")
 
     @classmethod
     def from_dict(cls, data: dict | None) -> ScorerConfig:
@@ -116,10 +126,11 @@ class ScorerConfig:
 
     @property
     def ttc_offsets(self) -> tuple[int, ...]:
-        return tuple(range(0, int(round(self.ttc_horizon / self.tracker.dt)), self.ttc_projection_stride))
+        """Projection offsets in steps: arange(0, horizon / dt, stride), always holding 0."""
+        return tuple(range(0, max(1, round(self.ttc_horizon / self.tracker.dt)), self.ttc_projection_stride))
 
     @property
     def ttc_time_offsets(self) -> tuple[int, ...]:
         return tuple(
-            range(0, int(round(self.ttc_time_horizon / self.tracker.dt)), self.ttc_projection_stride)
+            range(0, max(1, round(self.ttc_time_horizon / self.tracker.dt)), self.ttc_projection_stride)
         )

@@ -55,9 +55,8 @@ class ScoreResult:
     epdms: np.ndarray
     collision_step: np.ndarray
     ttc_step: np.ndarray
-    ttc_time: (
-        np.ndarray
-    )  # (P, 40) seconds: smallest projection with an at-fault TTC hit at steps 1..40, capped
+    # (P, 40) seconds: smallest projection offset of a TTC violation at steps 1..40, else the 1.5 s cap
+    ttc_time: np.ndarray
     ego_area: np.ndarray  # (P, 8, 2) bool: [non-drivable, off-route] at steps 5, 10, ..., 40 (0.5 ... 4.0 s)
     states: np.ndarray  # (P, 41, 11) simulated states
 

@@ -9,6 +9,7 @@ logged future is scored alone for the human penalty filter. Everything is numpy,
 
 from __future__ import annotations
 
+import hashlib
 from collections import OrderedDict
 
 import numpy as np
@@ -31,9 +32,46 @@ MAP_CELL = 0.25  # m: smaller cells put fewer points on boundary cells (5x faste
 _CACHE: OrderedDict = OrderedDict()  # per-scene map index, centerline and human scores
 
 
+def content_digest(*arrays) -> str:
+    """A digest of array contents (cache keys must not trust tokens or object ids)."""
+    h = hashlib.blake2b(digest_size=16)
+    for a in arrays:
+        a = np.ascontiguousarray(a)
+        h.update(str((a.dtype, a.shape)).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def clear_cache() -> None:
+    _CACHE.clear()
+
+
+def required_steps(config: ScorerConfig) -> int:
+    """Object steps a scene must hold: 41 states plus the longest TTC projection."""
+    return config.tracker.num_steps + 1 + max(config.ttc_offsets + config.ttc_time_offsets)
+
+
 def _scene_context(scene: Scene, config: ScorerConfig) -> dict:
     """Map index and centerline of a scene (cached: labeling scores one scene in many calls)."""
-    key = (scene.token, id(scene.road_map), config.lane_keeping_deviation)
+    if not np.isfinite(scene.ego_state).all():
+        raise ValueError(f"scene {scene.token} has a NaN or infinite ego state {scene.ego_state}")
+    if scene.num_steps < required_steps(config):
+        raise ValueError(
+            f"scene {scene.token} has {scene.num_steps} object steps; at least {required_steps(config)} are "
+            f"needed (41 states + the {max(config.ttc_offsets + config.ttc_time_offsets)}-step TTC projection)"
+        )
+    rm = scene.road_map
+    key = (
+        content_digest(
+            rm.polygon_vertices,
+            rm.polygon_offsets,
+            rm.polygon_layers,
+            rm.polygon_on_route,
+            rm.route_centerline,
+            scene.ego_state[:2],
+        ),
+        config.lane_keeping_deviation,
+    )
     if key not in _CACHE:
         if len(scene.road_map.route_centerline) < 2:
             raise ValueError(
@@ -49,11 +87,8 @@ def _scene_context(scene: Scene, config: ScorerConfig) -> dict:
         }
         while len(_CACHE) > 8:
             _CACHE.popitem(last=False)
-    if scene.num_steps < config.tracker.num_steps + 1:
-        raise ValueError(
-            f"scene {scene.token} has {scene.num_steps} object steps; at least "
-            f"{config.tracker.num_steps + 1} are needed"
-        )
+    else:
+        _CACHE.move_to_end(key)
     tracks = Tracks.from_scene(scene, scene.ego_state, config)
     # v1 keeps tracks that touch the ego at t0; only then does it need a track set of its own.
     tracks_v1 = (
@@ -174,6 +209,10 @@ def score(
     """Simulate and score (P, 8|40, 3) ego-frame trajectories; `previous_states` (P, 41, 11) enables EC."""
     config = config or ScorerConfig()
     trajectories = validate_poses(trajectories)
+    if previous_states is not None:
+        previous_states = np.asarray(previous_states, dtype=np.float64)
+        if not np.isfinite(previous_states).all():
+            raise ValueError("previous_states contains NaN or infinite values")
     if previous_states is not None and previous_states.shape != (len(trajectories), 41, 11):
         raise ValueError(
             f"previous_states must be {(len(trajectories), 41, 11)}; got {previous_states.shape}"
@@ -210,10 +249,24 @@ def score(
     m["pdm_score"] = aggregate.epdms(m, config, with_ec=False)
     filtered = m
     if config.human_filter:
-        human_key = (id(scene.object_states), config)
-        if human_key not in context["human"]:
+        human_key = (
+            content_digest(
+                scene.human_poses,
+                scene.ego_state,
+                scene.object_states,
+                scene.object_valid,
+                scene.object_sizes,
+                scene.object_types,
+                scene.red_lights,
+            ),
+            config,
+        )
+        cache = context["human"]
+        if human_key not in cache:
             # NAVSIM simulates the human's 8 logged poses at 0.5 s (get_future_trajectory(8)), alone.
-            context["human"][human_key] = _score_alone(scene, scene.human_poses[None], config, context)
+            cache[human_key] = _score_alone(scene, scene.human_poses[None], config, context)
+            while len(cache) > 8:
+                cache.pop(next(iter(cache)))
         filtered = aggregate.human_filtered(m, context["human"][human_key])
     m["epdms"] = aggregate.epdms(filtered, config)
     return ScoreResult(states=states, **m)

@@ -92,6 +92,15 @@ class LogConfig:
     object_horizon_steps: int = 61  # 0.1 s steps of log-replay future from t0 (6 s: TTC-time needs 5.3 s)
     object_range: float = 100.0  # m around the ego at t0
 
+    def __post_init__(self):
+        if self.object_horizon_steps < 53:  # 41 states + the 1.2 s projection of the TTC-time array
+            raise ValueError(f"world.log.object_horizon_steps={self.object_horizon_steps} must be >= 53")
+        if self.frames_per_log < 1 or self.first_frame_time < 1.5:
+            raise ValueError(
+                f"world.log.frames_per_log={self.frames_per_log} must be >= 1 and first_frame_time="
+                f"{self.first_frame_time} >= 1.5 s (the ego history)"
+            )
+
 
 @dataclass(frozen=True)
 class ReferencePlannerConfig:

@@ -47,6 +47,7 @@ def run_log(
     ego_rear = np.zeros((steps, 5))  # x, y, heading, speed of the ego rear axle, lateral offset
     for k in range(steps):
         time = k * DT - WARMUP
+        lateral = agents[0].lateral  # the ego's offset at `time`, before the step updates it
         boxes = step_agents(agents, time, DT, plan, cfg.traffic, behaviour)
         record[k] = boxes
         ego = agents[0]
@@ -58,7 +59,7 @@ def run_log(
             boxes[0, 1] - offset * np.sin(h),
             h,
             np.hypot(*boxes[0, 3:5]),
-            ego.lateral,
+            lateral,
         )
     return record, ego_rear
 

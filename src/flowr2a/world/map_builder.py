@@ -16,7 +16,7 @@ import shapely
 from scipy.spatial import ConvexHull
 
 from flowr2a.world.config import MapConfig
-from flowr2a.world.geometry import bezier, offset_polyline, resample, rotation, strip_polygon
+from flowr2a.world.geometry import arclength, bezier, offset_polyline, resample, rotation, strip_polygon
 from flowr2a.world.road_map import MapLayer, RoadMap, pack_ragged
 
 
@@ -32,6 +32,11 @@ class Lane:
     turn: str | None = None  # connectors: "left" | "straight" | "right"
     light_group: int | None = None  # connectors of a signalised junction
     polygon: np.ndarray | None = None
+
+    @property
+    def length(self) -> float:
+        """Arclength of the centerline [m]."""
+        return float(arclength(self.centerline)[-1])
 
     def __post_init__(self):
         if self.polygon is None:

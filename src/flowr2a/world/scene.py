@@ -1,6 +1,6 @@
 """A scene: one frame of a simulated log, everything a scorer or a planner's inputs need, as numpy arrays.
 
-Time axis: step s covers t0 + 0.1 s. `object_states[s]` is the log-replay (non-reactive) future of every
+Time axis: step s is the time t0 + 0.1 s. `object_states[s]` is the log-replay (non-reactive) future of every
 track; `object_history[h]` covers t0 - 1.5 s + 0.1 h (h = 0..15, the last one equals step 0).
 Poses of the ego future (`human_future`, `reference_trajectory`) are in the ego rear-axle frame at t0, as a
 NAVSIM agent outputs them; everything else is global.

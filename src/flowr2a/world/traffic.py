@@ -31,7 +31,7 @@ def make_ego(layout: MapLayout, chain: list[str], cfg: WorldConfig, rng: np.rand
     first = layout.lanes[chain[0]]
     driver, deviations = sample_expert(cfg.expert, first.speed_limit, rng)
     if len(chain) > 1:  # start before the junction so that the frames see the approach or the turn
-        entry = stops[0][0] if stops else first.centerline.shape[0] - 1.0 - layout.stop_setback
+        entry = stops[0][0] if stops else first.length - layout.stop_setback
         start_s = max(5.0, entry - rng.uniform(15.0, 95.0))
     else:
         start_s = rng.uniform(60.0, 110.0)
@@ -93,7 +93,7 @@ def populate(
 
     if rng.random() < traffic.lead_vehicle_probability:
         lead_s = ego.s + rng.uniform(10.0, 45.0)
-        if lead_s < layout.lanes[ego_lane].centerline.shape[0] - 5:
+        if lead_s < layout.lanes[ego_lane].length - 5:
             driver = sample_driver(traffic, layout.lanes[ego_lane].speed_limit, rng)
             if rng.random() < traffic.lead_brake_probability:
                 driver.brake_time = rng.uniform(2.0, 9.0)
@@ -117,7 +117,7 @@ def populate(
 
     lanes = [lane for lane in layout.lanes.values() if lane.layer == MapLayer.LANE]
     for lane in lanes:
-        length = lane.centerline.shape[0] - 1.0
+        length = lane.length
         count = rng.poisson(rng.uniform(*traffic.vehicles_per_100m) * length / 100.0)
         for _ in range(count):
             s = rng.uniform(0.0, length - 5.0)
@@ -146,7 +146,7 @@ def populate(
     rightmost = [layout.lanes[ids[-1]] for rb, ids in layout.roadblocks.items() if not rb.startswith("conn")]
     for _ in range(int(rng.integers(traffic.parked_vehicles[0], traffic.parked_vehicles[1] + 1))):
         lane = rightmost[int(rng.integers(len(rightmost)))]
-        length = lane.centerline.shape[0] - 1.0
+        length = lane.length
         s = rng.uniform(10.0, length - 10.0)
         if not _free(s, taken[lane.id], 10.0):
             continue
@@ -160,7 +160,7 @@ def populate(
 
     if rng.random() < traffic.static_obstacle_probability:
         lane = layout.lanes[ego_lane] if rng.random() < 0.5 else lanes[int(rng.integers(len(lanes)))]
-        length = lane.centerline.shape[0] - 1.0
+        length = lane.length
         s = min(length - 5.0, (ego.s if lane.id == ego_lane else 0.0) + rng.uniform(20.0, 70.0))
         if _free(s, taken[lane.id], 8.0):
             taken[lane.id].append(s)
@@ -209,7 +209,7 @@ def populate(
 
     if rng.random() < traffic.bicycle_probability:
         lane = rightmost[int(rng.integers(len(rightmost)))]
-        length = lane.centerline.shape[0] - 1.0
+        length = lane.length
         s = rng.uniform(0.0, length - 20.0)
         if _free(s, taken[lane.id], 12.0):
             chain = random_lane_chain(layout, lane.id, rng)

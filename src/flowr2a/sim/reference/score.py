@@ -648,9 +648,10 @@ def _validate_scene(scene: Scene, config: ScorerConfig) -> None:
         raise ValueError("scene.ego_state contains NaN or infinite values")
     if not np.all(np.isfinite(np.asarray(scene.ego_history, dtype=np.float64))):
         raise ValueError("scene.ego_history contains NaN or infinite values")
-    n_states = config.tracker.num_steps + 1
-    if scene.num_steps < n_states:
-        raise ValueError(f"scene has {scene.num_steps} object steps; the scorer needs at least {n_states}")
+    # 41 states plus the longest TTC projection must be logged: a truncated log would drop late hits.
+    needed = config.tracker.num_steps + 1 + max(config.ttc_offsets + config.ttc_time_offsets)
+    if scene.num_steps < needed:
+        raise ValueError(f"scene has {scene.num_steps} object steps; the scorer needs at least {needed}")
 
 
 # ============================================================================================== main
