@@ -17,6 +17,7 @@ import numpy as np
 from hydra.utils import to_absolute_path
 from omegaconf import DictConfig, OmegaConf
 
+from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.motion_primitives import motion_primitives
 from flowr2a.sim.result import SCALAR_METRICS, ScoreResult
 from flowr2a.viz import draw_scene
@@ -30,11 +31,11 @@ log = logging.getLogger("draw_scene")
 # ====================================================================================================
 # The scorer used for the picture (the batched one; the reference scorer gives the same numbers, slowly).
 # ====================================================================================================
-def score_for_picture(scene: Scene, trajectories: np.ndarray) -> ScoreResult:
+def score_for_picture(scene: Scene, trajectories: np.ndarray, config: ScorerConfig) -> ScoreResult:
     """Score (P, 40, 3) ego-frame trajectories in `scene` with the batched scorer."""
     from flowr2a.sim.scorer import score
 
-    return score(scene, trajectories)
+    return score(scene, trajectories, config)
 
 
 def validate_config(cfg: DictConfig) -> WorldConfig:
@@ -62,7 +63,9 @@ def make_picture(cfg: DictConfig) -> Path:
     scene = scenes[int(cfg.frame)]
     speed = float(np.hypot(*scene.ego_state[3:5]))
     trajectories = motion_primitives(speed, int(cfg.num_trajectories), int(cfg.seed))
-    result = score_for_picture(scene, trajectories)
+    result = score_for_picture(
+        scene, trajectories, ScorerConfig.from_dict(OmegaConf.to_container(cfg.sim, resolve=True))
+    )
     values = np.asarray(getattr(result, cfg.metric), dtype=np.float64)
     finite = values[np.isfinite(values)]
     summary = (

@@ -1,6 +1,7 @@
 # python draw_scene.py [seed=..] [split=..] [log_index=..] [frame=..] [metric=..] [num_trajectories=..] ...
 defaults:
   - world: default
+  - sim: navsim
   - _self_
 
 seed: 0
