@@ -10,7 +10,6 @@ from flowr2a.sim.state import (
     AX,
     AY,
     HEADING,
-    STATE_SIZE,
     STEERING,
     STEERING_RATE,
     VX,
@@ -28,26 +27,28 @@ def bicycle_step(
     steering_rate_cmd: np.ndarray,
     cfg: TrackerConfig,
     wheelbase: float,
-) -> np.ndarray:
-    """(P, 11) state and (P,) commands -> (P, 11) state one step later. Derivatives use the old state."""
+    out: np.ndarray,
+) -> None:
+    """(11, P) state rows and (P,) commands -> `out` (11, P), one step later. Derivatives use the old state.
+
+    State-major rows keep every field contiguous over the P trajectories (the hot loop of the simulator).
+    """
     dt = cfg.dt
-    accel = state[:, AX] + dt / (dt + cfg.accel_time_constant) * (accel_cmd - state[:, AX])
-    steering = state[:, STEERING]
+    accel = state[AX] + dt / (dt + cfg.accel_time_constant) * (accel_cmd - state[AX])
+    steering = state[STEERING]
     steering_target = steering + dt * steering_rate_cmd
     steering_filtered = steering + dt / (dt + cfg.steering_time_constant) * (steering_target - steering)
     steering_rate = (steering_filtered - steering) / dt
 
-    speed, heading = state[:, VX], state[:, HEADING]
-    nxt = np.zeros((len(state), STATE_SIZE))
-    nxt[:, X] = state[:, X] + dt * speed * np.cos(heading)
-    nxt[:, Y] = state[:, Y] + dt * speed * np.sin(heading)
-    nxt[:, HEADING] = wrap_angle(heading + dt * speed * np.tan(steering) / wheelbase)
-    nxt[:, VX] = speed + dt * accel
-    nxt[:, VY] = 0.0
-    nxt[:, AX] = accel
-    nxt[:, AY] = 0.0
-    nxt[:, STEERING] = np.clip(steering + dt * steering_rate, -cfg.max_steering_angle, cfg.max_steering_angle)
-    nxt[:, STEERING_RATE] = steering_rate
-    nxt[:, YAW_RATE] = nxt[:, VX] * np.tan(nxt[:, STEERING]) / wheelbase
-    nxt[:, YAW_ACCEL] = (nxt[:, YAW_RATE] - state[:, YAW_RATE]) / dt
-    return nxt
+    speed, heading = state[VX], state[HEADING]
+    out[X] = state[X] + dt * speed * np.cos(heading)
+    out[Y] = state[Y] + dt * speed * np.sin(heading)
+    out[HEADING] = wrap_angle(heading + dt * speed * np.tan(steering) / wheelbase)
+    out[VX] = speed + dt * accel
+    out[VY] = 0.0
+    out[AX] = accel
+    out[AY] = 0.0
+    out[STEERING] = np.clip(steering + dt * steering_rate, -cfg.max_steering_angle, cfg.max_steering_angle)
+    out[STEERING_RATE] = steering_rate
+    out[YAW_RATE] = out[VX] * np.tan(out[STEERING]) / wheelbase
+    out[YAW_ACCEL] = (out[YAW_RATE] - state[YAW_RATE]) / dt

@@ -24,13 +24,12 @@ def simulate(ego_state: np.ndarray, poses: np.ndarray, config: ScorerConfig) -> 
     cfg = config.tracker
     ref = reference_poses(ego_state[:3], poses, cfg.dt, cfg.num_steps)  # (P, 41, 3)
     velocity, curvature = fit_profiles(ref, cfg)  # (P, 40) each
-    states = np.empty((len(poses), cfg.num_steps + 1, STATE_SIZE))
-    states[:, 0] = initial_state(ego_state)
+    rows = np.empty((cfg.num_steps + 1, STATE_SIZE, len(poses)))  # state-major: fields contiguous over P
+    rows[0] = initial_state(ego_state)[:, None]
+    ref_rows = np.ascontiguousarray(ref.transpose(1, 2, 0))  # (41, 3, P)
     for step in range(cfg.num_steps):
         accel, steering_rate = lqr_commands(
-            states[:, step], ref[:, step], velocity, curvature, step, cfg, config.vehicle.wheelbase
+            rows[step], ref_rows[step], velocity, curvature, step, cfg, config.vehicle.wheelbase
         )
-        states[:, step + 1] = bicycle_step(
-            states[:, step], accel, steering_rate, cfg, config.vehicle.wheelbase
-        )
-    return states
+        bicycle_step(rows[step], accel, steering_rate, cfg, config.vehicle.wheelbase, out=rows[step + 1])
+    return np.ascontiguousarray(rows.transpose(2, 0, 1))  # (P, 41, 11)

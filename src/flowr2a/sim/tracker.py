@@ -116,24 +116,24 @@ def lqr_commands(
     cfg: TrackerConfig,
     wheelbase: float,
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Acceleration and steering-rate commands (P,) at `step` from the state (P, 11) and reference (P, 3)."""
+    """Acceleration and steering-rate commands (P,) at `step` from state rows (11, P) and reference (3, P)."""
     dt, horizon = cfg.dt, cfg.horizon
     last = velocity_profile.shape[1] - 1
     lookahead = min(step + horizon, last)
     v_ref = velocity_profile[:, lookahead]
     window = np.arange(step, step + horizon)
     curvature = curvature_profile[:, np.minimum(window, lookahead)]  # (P, N): pad with kappa[j*]
-    speed = state[:, VX]
+    speed = state[VX]
 
     gain = horizon * dt  # B of the one-step longitudinal problem
     accel = -(gain * cfg.q_longitudinal / (gain**2 * cfg.q_longitudinal + cfg.r_longitudinal)) * (
         speed - v_ref
     )
 
-    x_r, y_r, h_r = ref_pose[:, 0], ref_pose[:, 1], ref_pose[:, 2]
-    lateral = -(state[:, X] - x_r) * np.sin(h_r) + (state[:, Y] - y_r) * np.cos(h_r)
-    heading_error = wrap_angle(state[:, HEADING] - h_r)
-    steering = state[:, STEERING]
+    x_r, y_r, h_r = ref_pose
+    lateral = -(state[X] - x_r) * np.sin(h_r) + (state[Y] - y_r) * np.cos(h_r)
+    heading_error = wrap_angle(state[HEADING] - h_r)
+    steering = state[STEERING]
     # Compose the N linearised steps A_j = [[1, a_j, 0], [0, 1, b_j], [0, 0, 1]] (a_j = v_j dt, b_j = a_j / L,
     # v_j = v + j dt accel) in closed form: Phi stays unit upper triangular and every entry of Phi, of the
     # input response Gamma and of the drift is a sum over i < j of products of terms linear in j -- so each
