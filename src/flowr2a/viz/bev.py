@@ -213,21 +213,7 @@ def _draw_map(ax: Axes, scene: Scene, frame: _Frame, extent: float) -> tuple[boo
         ax.plot(line[:, 0], line[:, 1], color="#b0b0b0", linewidth=0.5, linestyle=":", zorder=3)
         if layers[m] == MapLayer.LANE:
             for i, j in _arrow_segments(line, centre, extent):
-                ax.annotate(
-                    "",
-                    xy=line[j],
-                    xytext=line[i],
-                    arrowprops={
-                        "arrowstyle": "-|>",
-                        "color": "#8a8a8a",
-                        "lw": 0.6,
-                        "mutation_scale": 8,
-                        "shrinkA": 0,
-                        "shrinkB": 0,
-                    },
-                    zorder=3,
-                    annotation_clip=True,
-                )
+                _arrow(ax, line[i], line[j], color="#8a8a8a", lw=0.6, scale=8, zorder=3)
 
     # Traffic lights at t0: each signalised connector's centerline and a stop bar at its entry.
     red_now = np.asarray(scene.red_lights[0], dtype=bool)
@@ -301,21 +287,7 @@ def _draw_objects(ax: Axes, scene: Scene, frame: _Frame, extent: float) -> set[s
         speed = float(np.hypot(vx, vy))
         if speed > 0.3:
             tip = frame.page(np.array([x, y]) + VELOCITY_ARROW_SECONDS * np.array([vx, vy]))
-            ax.annotate(
-                "",
-                xy=tip,
-                xytext=page_centre,
-                arrowprops={
-                    "arrowstyle": "-|>",
-                    "color": "black",
-                    "lw": 0.8,
-                    "mutation_scale": 7,
-                    "shrinkA": 0,
-                    "shrinkB": 0,
-                },
-                zorder=8,
-                annotation_clip=True,
-            )
+            _arrow(ax, page_centre, tip, color="black", lw=0.8, scale=7, zorder=8)
     return drawn
 
 
@@ -467,3 +439,22 @@ def draw_scene(
         title = f"{scene.scene_type}  |  {scene.log_token} frame {scene.frame_index}  |  v = {speed:.1f} m/s"
     ax.set_title(title, fontsize=9)
     return ax
+
+
+def _arrow(ax, tail, tip, color: str, lw: float, scale: float, zorder: float) -> None:
+    """A filled-head arrow from `tail` to `tip` (page coordinates), clipped to the axes."""
+    ax.annotate(
+        "",
+        xy=tip,
+        xytext=tail,
+        arrowprops={
+            "arrowstyle": "-|>",
+            "color": color,
+            "lw": lw,
+            "mutation_scale": scale,
+            "shrinkA": 0,
+            "shrinkB": 0,
+        },
+        zorder=zorder,
+        annotation_clip=True,
+    )
