@@ -23,7 +23,8 @@ def savgol_matrix(length: int, window: int, order: int, deriv: int, delta: float
 
 def _filter(signal: np.ndarray, window: int, order: int, deriv: int = 0, delta: float = 0.1) -> np.ndarray:
     """(N, T) -> (N, T) filtered along time."""
-    return signal @ savgol_matrix(signal.shape[1], window, order, deriv, delta).T
+    # A strided view (one field of the state array) misses BLAS and runs 15x slower: copy it first.
+    return np.ascontiguousarray(signal) @ savgol_matrix(signal.shape[1], window, order, deriv, delta).T
 
 
 def _unwrap(heading: np.ndarray) -> np.ndarray:

@@ -122,7 +122,8 @@ class Scene:
         return np.stack([x, y, poses[..., 2] + h0], axis=-1)
 
     # ---------------------------------------------------------------------------------- persistence
-    def save(self, path: str | Path) -> None:
+    def to_arrays(self) -> dict[str, np.ndarray]:
+        """Every field as a named numpy array (the map flattened as `road_map.<field>`)."""
         arrays = {}
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
@@ -133,18 +134,14 @@ class Scene:
                 arrays[field.name] = np.asarray("" if value is None else value)
             else:
                 arrays[field.name] = np.asarray(value)
-        np.savez_compressed(path, **arrays)
+        return arrays
 
     @classmethod
-    def load(cls, path: str | Path) -> Scene:
-        with np.load(path, allow_pickle=False) as data:
-            map_kwargs = {f.name: data[f"road_map.{f.name}"] for f in dataclasses.fields(RoadMap)}
-            map_kwargs["polygon_ids"] = tuple(str(s) for s in map_kwargs["polygon_ids"])
-            kwargs = {}
-            for field in dataclasses.fields(cls):
-                if field.name == "road_map":
-                    continue
-                kwargs[field.name] = data[field.name]
+    def from_arrays(cls, data) -> Scene:
+        """Inverse of `to_arrays`; `data` is any mapping of names to arrays (a dict, an open npz)."""
+        map_kwargs = {f.name: data[f"road_map.{f.name}"] for f in dataclasses.fields(RoadMap)}
+        map_kwargs["polygon_ids"] = tuple(str(s) for s in map_kwargs["polygon_ids"])
+        kwargs = {f.name: data[f.name] for f in dataclasses.fields(cls) if f.name != "road_map"}
         for name in ("token", "log_token", "scene_type"):
             kwargs[name] = str(kwargs[name])
         for name in ("frame_index", "command", "seed"):
@@ -152,3 +149,11 @@ class Scene:
         kwargs["previous_token"] = str(kwargs["previous_token"]) or None
         kwargs["object_track_ids"] = tuple(str(s) for s in kwargs["object_track_ids"])
         return cls(road_map=RoadMap(**map_kwargs), **kwargs)
+
+    def save(self, path: str | Path) -> None:
+        np.savez_compressed(path, **self.to_arrays())
+
+    @classmethod
+    def load(cls, path: str | Path) -> Scene:
+        with np.load(path, allow_pickle=False) as data:
+            return cls.from_arrays(data)

@@ -1,0 +1,64 @@
+"""Label one log: simulate and score every vocabulary entry and the human trajectory in each of its scenes,
+and build the model inputs and targets beside them. Pure function of (configs, vocabulary, log index)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+import numpy as np
+
+from flowr2a.data.config import DataConfig
+from flowr2a.data.density import score_density
+from flowr2a.data.features import FeatureConfig, build_features
+from flowr2a.data.label_schema import encode
+from flowr2a.sim.config import ScorerConfig
+from flowr2a.sim.scorer import score
+from flowr2a.world.config import WorldConfig
+from flowr2a.world.generator import generate_log
+from flowr2a.world.scene import Scene
+
+SCENE_PREFIX = "scene/"  # chunk keys of stored scenes: scene/<frame>/<field>
+
+
+@dataclass(frozen=True)
+class LabelJob:
+    """Everything that determines the labels (its fingerprint names the store)."""
+
+    world: WorldConfig
+    sim: ScorerConfig
+    features: FeatureConfig
+    data: DataConfig
+
+    @property
+    def label_scorer(self) -> ScorerConfig:
+        return dataclasses.replace(self.sim, ep_normalisation=self.data.label_ep_normalisation)
+
+
+def label_scene(scene: Scene, vocab: np.ndarray, job: LabelJob) -> dict[str, np.ndarray]:
+    """Encoded labels, density, inputs, targets and identifiers of one scene (no leading axis)."""
+    scorer = job.label_scorer
+    vocab_result = score(scene, vocab, scorer)  # (V,) metrics, V x (40 | 8, 2) arrays
+    # The logged 8 poses at 0.5 s, as NAVSIM scores the human. Alone, its batch-normalised EP equals the
+    # pairwise one (normaliser: max of the reference plan and itself).
+    human_result = score(scene, scene.human_poses[None], scorer)
+    row = {f"vocab.{k}": v for k, v in encode(vocab_result, packed=True).items()}
+    row.update({f"human.{k}": v[0] for k, v in encode(human_result, packed=False).items()})
+    row["vocab.density"] = score_density(getattr(vocab_result, job.data.density.metric), job.data.density)
+    row.update(build_features(scene, job.features))
+    row["token"] = np.array(scene.token, dtype="S16")
+    row["scene_type"] = np.array(scene.scene_type, dtype="S32")
+    row["frame_index"] = np.array(scene.frame_index, dtype=np.int8)
+    return row
+
+
+def label_log(split: str, log_index: int, vocab: np.ndarray, job: LabelJob) -> dict[str, np.ndarray]:
+    """All scenes of one log stacked on a leading (frames,) axis, plus the scenes' own arrays if stored."""
+    scenes = generate_log(job.world, job.data.seed, split, log_index)
+    rows = [label_scene(scene, vocab, job) for scene in scenes]
+    chunk = {key: np.stack([row[key] for row in rows]) for key in rows[0]}
+    chunk["log_index"] = np.full(len(scenes), log_index, dtype=np.int32)
+    if job.data.store_scenes:
+        for frame, scene in enumerate(scenes):
+            chunk.update({f"{SCENE_PREFIX}{frame}/{k}": v for k, v in scene.to_arrays().items()})
+    return chunk

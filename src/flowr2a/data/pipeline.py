@@ -1,0 +1,201 @@
+"""The labeling pipeline of one split and shard: find or create the store, build or check the vocabulary,
+label the shard's pending logs with a progress bar, publish the shard. No scheduler of its own: parallel
+shards are separate processes (a Hydra multirun with the joblib or submitit launcher, any job array), and
+within a process `num_workers` processes label logs side by side."""
+
+from __future__ import annotations
+
+import dataclasses
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import hydra
+import numpy as np
+from omegaconf import DictConfig, OmegaConf
+from tqdm import tqdm
+
+from flowr2a.data.config import DataConfig, ShardSpec
+from flowr2a.data.features import FeatureConfig, feature_specs
+from flowr2a.data.label_schema import label_specs
+from flowr2a.data.labeling import LabelJob, label_log
+from flowr2a.data.shard_writer import ShardWriter
+from flowr2a.data.store import (
+    FORMAT_VERSION,
+    SplitStore,
+    differing_keys,
+    ensure_manifest,
+    ensure_sharding,
+    open_split,
+    store_path,
+)
+from flowr2a.data.store_files import StoreError, read_json, sha256_of
+from flowr2a.data.vocabulary import VocabConfig, build_vocabulary, load_vocabulary, save_vocabulary
+from flowr2a.sim.config import ScorerConfig
+from flowr2a.sim.scorer import required_steps
+from flowr2a.tracking.fingerprint import canonical, fingerprint
+from flowr2a.world.config import WorldConfig
+
+
+def job_from_config(cfg: DictConfig) -> tuple[LabelJob, VocabConfig]:
+    """The labeling job of a composed config (strict: unknown keys and bad values fail here)."""
+    node = lambda key: OmegaConf.to_container(cfg[key], resolve=True)
+    data_node = node("data")
+    data_node["root"] = hydra.utils.to_absolute_path(str(data_node.get("root", DataConfig.root)))
+    data = DataConfig.from_dict(data_node)
+    job = LabelJob(
+        world=WorldConfig.from_dict(node("world")),
+        sim=ScorerConfig.from_dict(node("sim")),
+        features=FeatureConfig.from_dict(node("features")),
+        data=data,
+    )
+    return job, VocabConfig.from_dict(node("vocab"))
+
+
+def store_configs(job: LabelJob, vocab: VocabConfig) -> dict:
+    """What determines the stored content: the data config without where it lives or how it is read."""
+    data = dataclasses.replace(job.data, root="", verify_checksums=True)
+    return {
+        "format_version": FORMAT_VERSION,
+        "world": job.world,
+        "vocab": vocab,
+        "sim": job.label_scorer,
+        "features": job.features,
+        "data": data,
+    }
+
+
+def store_fingerprint(job: LabelJob, vocab: VocabConfig) -> str:
+    return fingerprint(**store_configs(job, vocab))
+
+
+def field_specs(job: LabelJob, vocab_size: int) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
+    """Per-scene shape and dtype of every stored field (labels, features, identifiers)."""
+    specs = {**label_specs(vocab_size), **feature_specs(job.features)}
+    specs.update(
+        token=((), np.dtype("S16")),
+        scene_type=((), np.dtype("S32")),
+        frame_index=((), np.dtype(np.int8)),
+        log_index=((), np.dtype(np.int32)),
+    )
+    return specs
+
+
+def validate_job(job: LabelJob) -> None:
+    """Fail before any expensive work if the world cannot be scored as configured."""
+    needed = required_steps(job.label_scorer)
+    if job.world.log.object_horizon_steps < needed:
+        raise ValueError(
+            f"world.log.object_horizon_steps={job.world.log.object_horizon_steps}: scoring needs >= {needed} "
+            "object steps (the TTC-time projection runs past the 4 s horizon)"
+        )
+
+
+def ensure_vocabulary(path: Path, job: LabelJob, vocab_cfg: VocabConfig) -> np.ndarray:
+    """The store's vocabulary: built once (deterministic, so concurrent shard jobs agree), then loaded."""
+    target = path / "vocabulary.npy"
+    vocab_fp = fingerprint(world=job.world, vocab=vocab_cfg)
+    if not target.exists():
+        path.mkdir(parents=True, exist_ok=True)
+        save_vocabulary(target, build_vocabulary(job.world, vocab_cfg), vocab_fp)
+    return load_vocabulary(target, expected_size=vocab_cfg.size)
+
+
+def prepare_store(job: LabelJob, vocab_cfg: VocabConfig) -> tuple[Path, np.ndarray, str]:
+    validate_job(job)
+    fp = store_fingerprint(job, vocab_cfg)
+    path = store_path(job.data.root, fp)
+    vocab = ensure_vocabulary(path, job, vocab_cfg)
+    manifest = {
+        "fingerprint": fp,
+        "configs": canonical(store_configs(job, vocab_cfg)),
+        "vocabulary": {"size": len(vocab), "sha256": sha256_of(path / "vocabulary.npy")},
+    }
+    ensure_manifest(path, manifest)
+    return path, vocab, fp
+
+
+def label_shard(
+    job: LabelJob, vocab_cfg: VocabConfig, split: str, shard: ShardSpec, num_workers: int = 1
+) -> Path:
+    """Label (or finish labeling) shard `shard` of `split`; returns the store path. Idempotent."""
+    num_logs = job.data.split(split).num_logs
+    logs = shard.logs(num_logs)  # validates n against the split before any work
+    path, vocab, fp = prepare_store(job, vocab_cfg)
+    ensure_sharding(path / split, num_logs, shard)
+    writer = ShardWriter(path / split, shard, logs)
+    if writer.is_finished():
+        print(f"{split} {shard.name}: finished earlier, kept ({writer.final})")
+        return path
+    pending = writer.pending_logs()
+    if len(pending) < len(logs):
+        print(
+            f"{split} {shard.name}: resuming: {len(logs) - len(pending)} of {len(logs)} logs already labeled"
+        )
+    frames = job.world.log.frames_per_log
+    desc = f"label {split} {shard.index}/{shard.count}"
+    with tqdm(
+        total=len(logs) * frames, initial=(len(logs) - len(pending)) * frames, desc=desc, unit="scene"
+    ) as bar:
+        for _ in _label_logs(job, vocab, split, pending, writer, num_workers):
+            bar.update(frames)
+    writer.finish(field_specs(job, len(vocab)), fp)
+    return path
+
+
+def ensure_labeled(job: LabelJob, vocab_cfg: VocabConfig, splits, num_workers: int = 1) -> Path:
+    """Label whatever is missing of `splits` in this process (every shard of the split's recorded sharding,
+    or one shard for a new split) — what a first training run calls before it loads data."""
+    path = store_path(job.data.root, store_fingerprint(job, vocab_cfg))
+    for split in splits:
+        record = path / split / "sharding.json"
+        count = read_json(record, "sharding record")["num_shards"] if record.exists() else 1
+        for index in range(count):
+            label_shard(job, vocab_cfg, split, ShardSpec(index, count), num_workers)
+    return path
+
+
+def _label_logs(job, vocab, split, logs, writer, num_workers):
+    """Yield once per log labeled and written, in-process or over a pool of worker processes."""
+    if num_workers <= 1 or len(logs) <= 1:
+        for log in logs:
+            writer.write_chunk(log, label_log(split, log, vocab, job))
+            yield log
+        return
+    context = multiprocessing.get_context("spawn")  # no fork of a parent holding torch / BLAS threads
+    with ProcessPoolExecutor(num_workers, mp_context=context) as pool:
+        futures = [pool.submit(_label_and_write, job, vocab, split, log, writer) for log in logs]
+        for future in futures:
+            yield future.result()
+
+
+def _label_and_write(job, vocab, split, log, writer) -> int:
+    writer.write_chunk(log, label_log(split, log, vocab, job))
+    return log
+
+
+def available_cores() -> int:
+    """The cores this process may use (a SLURM allocation or taskset restricts them)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count() or 1
+
+
+def open_store_split(job: LabelJob, vocab_cfg: VocabConfig, split: str) -> tuple[SplitStore, np.ndarray]:
+    """A labeled split of the store that `job` addresses, checked; a clear error if it is not complete."""
+    fp = store_fingerprint(job, vocab_cfg)
+    path = store_path(job.data.root, fp)
+    if not (path / "manifest.json").exists():
+        raise StoreError(
+            f"no store for this configuration at {path} (fingerprint {fp[:16]}); label it first: "
+            f"python label.py split={split}"
+        )
+    found = read_json(path / "manifest.json", "store manifest")
+    if found.get("fingerprint") != fp:
+        keys = differing_keys(found.get("configs", {}), canonical(store_configs(job, vocab_cfg)))
+        raise StoreError(
+            f"{path / 'manifest.json'} has fingerprint {str(found.get('fingerprint'))[:16]}, this configuration "
+            f"has {fp[:16]}; differing keys: {keys[:12]}"
+        )
+    vocab = load_vocabulary(path / "vocabulary.npy", expected_size=vocab_cfg.size)
+    specs = field_specs(job, len(vocab))
+    return open_split(path, split, specs, job.data.verify_checksums), vocab

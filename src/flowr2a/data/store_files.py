@@ -1,0 +1,104 @@
+"""File-level safety of the store: atomic writes, deterministic archives, checksums and verification.
+
+A file only ever appears under its final name complete (written to a temporary name, flushed, renamed), so a
+killed process leaves temporaries, never a plausible partial file. Archives are written with a fixed zip
+timestamp so that equal content gives equal bytes (a resumed labeling run is compared byte for byte).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import os
+import zipfile
+from pathlib import Path
+
+import numpy as np
+
+
+class StoreError(RuntimeError):
+    """A missing, truncated, corrupted or mismatched store file; the message names the file."""
+
+
+def sha256_of(path: Path) -> str:
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(1 << 22), b""):
+            digest.update(block)
+    return digest.hexdigest()
+
+
+def _replace_atomically(tmp: Path, path: Path) -> None:
+    with open(tmp, "rb+") as f:
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def write_npy(path: Path, array: np.ndarray) -> None:
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    with open(tmp, "wb") as f:
+        np.save(f, np.ascontiguousarray(array), allow_pickle=False)
+    _replace_atomically(tmp, path)
+
+
+def write_npz(path: Path, arrays: dict[str, np.ndarray], compress: bool = False) -> None:
+    """An .npz (readable by np.load) with fixed member timestamps, atomically."""
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    compression = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
+    with zipfile.ZipFile(tmp, "w", compression=compression, allowZip64=True) as archive:
+        for name, array in arrays.items():
+            info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
+            info.compress_type = compression
+            with archive.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
+    _replace_atomically(tmp, path)
+
+
+def write_json(path: Path, content: dict) -> None:
+    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+    tmp.write_text(json.dumps(content, indent=2, sort_keys=True) + "\n")
+    _replace_atomically(tmp, path)
+
+
+def read_json(path: Path, what: str) -> dict:
+    if not path.is_file():
+        raise StoreError(f"{what} {path} is missing")
+    try:
+        return json.loads(path.read_text())
+    except json.JSONDecodeError as error:
+        raise StoreError(f"{what} {path} is not valid JSON (truncated or corrupted): {error}") from error
+
+
+def load_npz(path: Path) -> dict[str, np.ndarray]:
+    """Every member of an .npz, or a StoreError naming the file if it is unreadable."""
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {key: data[key] for key in data.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
+        raise StoreError(f"{path} is unreadable (truncated or corrupted): {error}") from error
+
+
+def file_record(path: Path) -> dict:
+    return {"bytes": path.stat().st_size, "sha256": sha256_of(path)}
+
+
+def verify_file(path: Path, record: dict, checksum: bool) -> None:
+    """Raise a StoreError naming `path` if it is missing, of another size, or (checksum) altered."""
+    if not path.is_file():
+        raise StoreError(f"{path} is missing")
+    size = path.stat().st_size
+    if size != record["bytes"]:
+        raise StoreError(f"{path} has {size} bytes, the shard record says {record['bytes']} (truncated?)")
+    if checksum and sha256_of(path) != record["sha256"]:
+        raise StoreError(f"{path} does not match its SHA-256 in the shard record (corrupted)")
+
+
+def open_npy(path: Path, shape: tuple[int, ...], dtype: np.dtype) -> np.ndarray:
+    """Memory-map an .npy and check it holds `shape` / `dtype`."""
+    try:
+        array = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (OSError, ValueError) as error:
+        raise StoreError(f"{path} is unreadable (truncated or corrupted): {error}") from error
+    if array.shape != shape or array.dtype != dtype:
+        raise StoreError(f"{path} holds {array.dtype}{array.shape}; expected {dtype}{shape}")
+    return array

@@ -1,0 +1,1 @@
+"""Run records, the run store and config fingerprints."""

@@ -1,0 +1,58 @@
+"""The dataset configs: YAML equals the dataclass defaults, the paper config composes, bad values are named,
+and the labeling entry point composes with the launchers it documents."""
+
+from pathlib import Path
+
+import pytest
+import yaml
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
+
+from flowr2a.data.config import DataConfig, SamplerConfig
+from flowr2a.tracking.fingerprint import fingerprint
+
+CONF = Path(__file__).resolve().parents[1] / "conf"
+
+
+def test_yaml_defaults_equal_the_dataclasses():
+    assert DataConfig.from_dict(yaml.safe_load((CONF / "data" / "default.yaml").read_text())) == DataConfig()
+    assert (
+        SamplerConfig.from_dict(yaml.safe_load((CONF / "sampler" / "default.yaml").read_text()))
+        == SamplerConfig()
+    )
+
+
+@pytest.mark.parametrize("launcher", ["basic", "joblib", "submitit_slurm", "submitit_local"])
+def test_label_config_composes_with_paper_data_and_launchers(launcher):
+    with initialize_config_dir(str(CONF), version_base=None):
+        cfg = compose(
+            "label",
+            overrides=["data=paper", "vocab=paper", f"hydra/launcher={launcher}"],
+            return_hydra_config=True,
+        )
+    data = DataConfig.from_dict(OmegaConf.to_container(cfg.data, resolve=True))
+    assert data.train.num_logs * 4 >= 40_000 and cfg.vocab.size == 8192
+    assert data.density == DataConfig().density  # inherited from data/default
+
+
+@pytest.mark.parametrize(
+    "node, message",
+    [
+        ({"train": {"num_logs": 0}}, "data.train.num_logs=0 must be >= 1"),
+        ({"density": {"metric": "pdm"}}, "data.density.metric='pdm'; allowed:"),
+        ({"density": {"bandwidth": -1}}, "data.density.bandwidth=-1"),
+        ({"label_ep_normalisation": "global"}, "label_ep_normalisation='global'"),
+        ({"shards": 4}, r"unknown keys \['shards'\] in data"),
+    ],
+)
+def test_bad_data_config_is_named(node, message):
+    with pytest.raises(ValueError, match=message):
+        DataConfig.from_dict(node)
+
+
+def test_fingerprint_is_canonical():
+    a = fingerprint(data=DataConfig(), sampler=SamplerConfig())
+    b = fingerprint(sampler=SamplerConfig.from_dict({"alpha": 0.6}), data=DataConfig.from_dict({}))
+    assert a == b
+    assert a != fingerprint(data=DataConfig(), sampler=SamplerConfig(alpha=0.5))
+    assert fingerprint(x=1) != fingerprint(x=1.0)

@@ -1,0 +1,268 @@
+"""The labeling pipeline and the store: round trip against direct scoring, sharding, resume after a real
+kill (byte-for-byte equal to an uninterrupted run), fingerprints, and corruption detection."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from flowr2a.data.config import DataConfig, SamplerConfig, ShardSpec, SplitConfig
+from flowr2a.data.dataset import DenseRewardDataset
+from flowr2a.data.features import FeatureConfig, build_features
+from flowr2a.data.label_schema import decode
+from flowr2a.data.labeling import LabelJob
+from flowr2a.data.pipeline import ensure_labeled, label_shard, open_store_split, store_fingerprint
+from flowr2a.data.store import store_path
+from flowr2a.data.store_files import StoreError
+from flowr2a.data.vocabulary import VocabConfig
+from flowr2a.sim.config import ScorerConfig
+from flowr2a.sim.scorer import score
+from flowr2a.world.config import WorldConfig
+from flowr2a.world.generator import generate_log
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY_VOCAB = {"size": 256, "source_logs": 2, "holdout_logs": 1}
+TINY_VOCAB_OVERRIDES = [f"vocab.{k}={v}" for k, v in TINY_VOCAB.items()]
+
+
+def tiny_job(root: Path, train_logs: int = 3) -> tuple[LabelJob, VocabConfig]:
+    data = DataConfig(root=str(root), train=SplitConfig(train_logs), val=SplitConfig(1), test=SplitConfig(1))
+    return LabelJob(WorldConfig(), ScorerConfig(), FeatureConfig(), data), VocabConfig(**TINY_VOCAB)
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    root = tmp_path_factory.mktemp("store")
+    job, vocab_cfg = tiny_job(root)
+    label_shard(job, vocab_cfg, "train", ShardSpec(0, 1))
+    split, vocab = open_store_split(job, vocab_cfg, "train")
+    return job, vocab_cfg, split, vocab
+
+
+def test_stored_labels_equal_direct_scoring(store):
+    job, _, split, vocab = store
+    scene = generate_log(job.world, job.data.seed, "train", 1)[2]  # log 1, frame 2 -> scene index 6
+    index = 6
+    assert split.gather("token", np.array([index]))[0].decode() == scene.token
+    result = score(scene, vocab, job.label_scorer)
+    entries = np.arange(len(vocab))[None]
+    dataset = DenseRewardDataset(split, vocab, SamplerConfig())
+    for metric in (
+        "nc",
+        "dac",
+        "ddc",
+        "tlc",
+        "ttc",
+        "lk",
+        "hc",
+        "collision_step",
+        "ttc_step",
+        "ttc_time",
+        "ego_area",
+    ):
+        stored = dataset.vocab_labels(metric, np.array([index]), entries)[0]
+        expected = getattr(result, metric)
+        np.testing.assert_array_equal(
+            stored, expected.astype(stored.dtype), err_msg=metric
+        )  # float32 seconds
+    for metric in ("ep", "ep_safe", "pdms", "pdm_score", "epdms", "progress"):
+        stored = dataset.vocab_labels(metric, np.array([index]), entries)[0]
+        np.testing.assert_allclose(stored, getattr(result, metric), rtol=2**-11, atol=1e-6)  # float16
+    human = score(scene, scene.human_poses[None], job.label_scorer)
+    assert decode("pdm_score", split.gather("human.pdm_score", np.array([index])))[0] == pytest.approx(
+        float(human.pdm_score[0]), abs=5e-4
+    )
+    for name, value in build_features(scene, job.features).items():
+        np.testing.assert_array_equal(split.gather(name, np.array([index]))[0], value, err_msg=name)
+    stored_scene = split.scene(index)
+    for name, value in scene.to_arrays().items():
+        np.testing.assert_array_equal(stored_scene.to_arrays()[name], value, err_msg=name)
+
+
+def test_dataset_batches(store):
+    _, _, split, vocab = store
+    dataset = DenseRewardDataset(split, vocab, SamplerConfig(decoder_draws=5, selector_draws=3))
+    batch = next(iter(dataset.loader(batch_size=4, shuffle=False)))
+    assert batch["bev_input"].shape == (4, 8, 64, 64)
+    assert batch["decoder/trajectory"].shape == (4, 5, 8, 3)
+    assert batch["selector/ttc_time"].shape == (4, 3, 40)
+    assert batch["decoder/ego_area"].shape == (4, 5, 8, 2)
+    index = batch["decoder/index"].numpy()
+    np.testing.assert_array_equal(batch["decoder/trajectory"].numpy(), vocab[index][:, :, 4::5])
+    nc = decode("nc", split.gather("vocab.nc", np.arange(4)))  # (4, V)
+    np.testing.assert_array_equal(batch["decoder/nc"].numpy(), np.take_along_axis(nc, index, axis=1))
+    single = dataset[2]
+    assert single["bev_input"].shape == (8, 64, 64) and single["decoder/index"].shape == (5,)
+
+
+def test_vocabulary_of_another_size_is_refused(store):
+    _, _, split, vocab = store
+    with pytest.raises(ValueError, match="cover 256 vocabulary entries, the vocabulary has 128"):
+        DenseRewardDataset(split, vocab[:128], SamplerConfig())
+
+
+def test_finished_shard_is_kept(store, capsys):
+    job, vocab_cfg, split, _ = store
+    shard_file = split.shards[0].path / "shard.json"
+    before = shard_file.stat().st_mtime_ns
+    label_shard(job, vocab_cfg, "train", ShardSpec(0, 1))
+    assert "finished earlier, kept" in capsys.readouterr().out
+    assert shard_file.stat().st_mtime_ns == before
+
+
+def test_two_shards_hold_the_same_scenes_as_one(store, tmp_path):
+    job, vocab_cfg, split, _ = store
+    job2 = dataclasses.replace(job, data=dataclasses.replace(job.data, root=str(tmp_path)))
+    for i in range(2):
+        label_shard(job2, vocab_cfg, "train", ShardSpec(i, 2))
+    sharded, _ = open_store_split(job2, vocab_cfg, "train")
+    assert len(sharded.shards) == 2 and len(sharded) == len(split) == 12
+    for name in ("token", "vocab.pdm_score", "vocab.dac", "vocab.ttc_time", "bev_input"):
+        np.testing.assert_array_equal(sharded.column(name), split.column(name), err_msg=name)
+    with pytest.raises(StoreError, match="sharded as"):
+        label_shard(job2, vocab_cfg, "train", ShardSpec(0, 3))
+
+
+def test_another_configuration_is_never_reused(store, tmp_path):
+    job, vocab_cfg, _, _ = store
+    other = dataclasses.replace(job, sim=dataclasses.replace(job.sim, lane_keeping_deviation=0.7))
+    assert store_fingerprint(other, vocab_cfg) != store_fingerprint(job, vocab_cfg)
+    assert store_path(job.data.root, store_fingerprint(other, vocab_cfg)) != store_path(
+        job.data.root, store_fingerprint(job, vocab_cfg)
+    )
+    with pytest.raises(StoreError, match="no store for this configuration"):
+        open_store_split(other, vocab_cfg, "train")
+    # A store folder that holds another configuration's data (copied or renamed) is refused by name.
+    src = store_path(job.data.root, store_fingerprint(job, vocab_cfg))
+    dst = store_path(job.data.root, store_fingerprint(other, vocab_cfg))
+    dst.mkdir(parents=True)
+    (dst / "manifest.json").write_text((src / "manifest.json").read_text())
+    with pytest.raises(StoreError, match=r"differing keys: \['sim.lane_keeping_deviation'\]"):
+        open_store_split(other, vocab_cfg, "train")
+    with pytest.raises(StoreError, match="another configuration"):
+        label_shard(other, vocab_cfg, "train", ShardSpec(0, 1))
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        ("3/3", "out of range 0 .. 2"),
+        ("a/b", "expected 'i/n'"),
+        ("-1/2", "expected 'i/n'"),
+        ("0/0", "out of range"),
+    ],
+)
+def test_bad_shard_specs(text, message):
+    with pytest.raises(ValueError, match=message):
+        ShardSpec.parse(text)
+
+
+def test_more_shards_than_logs_is_refused():
+    with pytest.raises(ValueError, match="n=5 exceeds the split's 3 logs"):
+        ShardSpec(0, 5).logs(3)
+
+
+@pytest.mark.parametrize("damage", ["truncate", "flip", "delete"])
+def test_damaged_files_are_detected_by_name(store, tmp_path, damage):
+    job, vocab_cfg, split, _ = store
+    import shutil
+
+    root = tmp_path / "root"
+    src = store_path(job.data.root, store_fingerprint(job, vocab_cfg))
+    shutil.copytree(src, root / src.name)
+    job2 = dataclasses.replace(job, data=dataclasses.replace(job.data, root=str(root)))
+    victim = root / src.name / "train" / split.shards[0].path.name / "vocab.ttc_time.npy"
+    data = victim.read_bytes()
+    if damage == "truncate":
+        victim.write_bytes(data[: len(data) // 2])
+    elif damage == "flip":
+        victim.write_bytes(data[:-5] + bytes([data[-5] ^ 1]) + data[-4:])
+    else:
+        victim.unlink()
+    expected = {"truncate": "truncated", "flip": "corrupted", "delete": "missing"}[damage]
+    with pytest.raises(StoreError, match=f"{victim.name}.*{expected}|{expected}"):
+        open_store_split(job2, vocab_cfg, "train")
+    try:
+        open_store_split(job2, vocab_cfg, "train")
+    except StoreError as error:
+        assert str(victim) in str(error)
+
+
+def test_unfinished_split_names_the_missing_shards_and_ensure_labeled_finishes_it(store, tmp_path, capsys):
+    job, vocab_cfg, split, _ = store
+    job2 = dataclasses.replace(job, data=dataclasses.replace(job.data, root=str(tmp_path)))
+    label_shard(job2, vocab_cfg, "train", ShardSpec(1, 2))
+    with pytest.raises(StoreError, match=r"1 of 2 shards are not finished \(\['shard_0000_of_0002'\]"):
+        open_store_split(job2, vocab_cfg, "train")
+    ensure_labeled(job2, vocab_cfg, ["train"])
+    assert "shard_0001_of_0002: finished earlier, kept" in capsys.readouterr().out
+    finished, _ = open_store_split(job2, vocab_cfg, "train")
+    np.testing.assert_array_equal(finished.column("vocab.pdm_score"), split.column("vocab.pdm_score"))
+
+
+# ------------------------------------------------------------------------------------ kill and resume
+def _label_command(root: Path, logs: int) -> list[str]:
+    return [
+        sys.executable,
+        str(ROOT / "label.py"),
+        f"data.root={root}",
+        "split=train",
+        f"data.train.num_logs={logs}",
+        "num_workers=1",
+        f"hydra.run.dir={root}/hydra",
+        *TINY_VOCAB_OVERRIDES,
+    ]
+
+
+def _tree(root: Path) -> dict[str, bytes]:
+    store = next(root.glob("dense_*"))
+    return {str(p.relative_to(store)): p.read_bytes() for p in sorted(store.rglob("*")) if p.is_file()}
+
+
+def test_killed_run_resumes_and_matches_an_uninterrupted_run(tmp_path):
+    logs = 4
+    killed, clean = tmp_path / "killed", tmp_path / "clean"
+    with open(tmp_path / "killed.err", "w") as errors:
+        process = subprocess.Popen(
+            _label_command(killed, logs),
+            cwd=ROOT,
+            start_new_session=True,  # its own process group: the kill takes any children with it
+            stdout=subprocess.DEVNULL,
+            stderr=errors,
+        )
+        deadline = time.time() + 240
+        while (
+            time.time() < deadline
+            and process.poll() is None
+            and not list(killed.glob("dense_*/train/*.partial/log_000001.npz"))
+        ):
+            time.sleep(0.05)
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+        process.wait()
+    chunks = list(killed.glob("dense_*/train/*.partial/log_*.npz"))
+    assert chunks, (
+        "the run was killed before it wrote a chunk: " + (tmp_path / "killed.err").read_text()[-2000:]
+    )
+    assert not list(killed.glob("dense_*/train/shard_*/shard.json")), "the run finished before the kill"
+    resumed = subprocess.run(
+        _label_command(killed, logs), cwd=ROOT, capture_output=True, text=True, timeout=300
+    )
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    assert f"resuming: {len(chunks)} of {logs} logs already labeled" in resumed.stdout
+    subprocess.run(_label_command(clean, logs), cwd=ROOT, check=True, capture_output=True, timeout=300)
+    killed_tree, clean_tree = _tree(killed), _tree(clean)
+    assert sorted(killed_tree) == sorted(clean_tree)
+    differing = [name for name in clean_tree if killed_tree[name] != clean_tree[name]]
+    assert not differing, differing
+    manifest = json.loads(clean_tree["manifest.json"])
+    assert manifest["configs"]["data"]["train"]["num_logs"] == logs
