@@ -19,17 +19,16 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
+from flowr2a.data.coverage import coverage, min_ade
 from flowr2a.data.vocabulary import (
     VocabConfig,
     cluster,
-    coverage,
     gather_trajectories,
     gtrs_view,
     held_out_trajectories,
-    min_ade,
-    save_vocabulary,
     source_world,
 )
+from flowr2a.data.vocabulary_file import save_vocabulary
 from flowr2a.tracking.fingerprint import fingerprint
 from flowr2a.world.config import WorldConfig
 

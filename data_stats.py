@@ -10,6 +10,7 @@ import json
 from pathlib import Path
 
 import hydra
+import matplotlib
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
@@ -20,10 +21,13 @@ from flowr2a.data.statistics import (
     HARD_CONSTRAINTS,
     sampled_scores,
     split_statistics,
+    spread_scenes,
     violation_onsets,
     vocab_metric,
 )
 from flowr2a.viz.bev import draw_scene
+
+matplotlib.use("Agg")  # files only, no display
 
 
 def output_dir(cfg: DictConfig) -> Path:
@@ -33,7 +37,7 @@ def output_dir(cfg: DictConfig) -> Path:
     return out
 
 
-def markdown(stats: dict, sampled: dict, command: str) -> str:
+def markdown(stats: dict, sampled: dict, good: float, command: str) -> str:
     groups = list(stats)
     lines = [f"# Dataset statistics\n\nProduced by `{command}`.\n"]
     lines.append("Share of vocabulary entries violating each hard constraint (over all scene-entry pairs):\n")
@@ -46,8 +50,7 @@ def markdown(stats: dict, sampled: dict, command: str) -> str:
         s = stats[g]
         shares = " | ".join(f"{s['violation_share'][c]:.3f}" for c in cols)
         lines.append(
-            f"| {g} | {s['scenes']} | {shares} | {s['entries_with_pdm_score_above_0.8']:.3f} | "
-            f"{s['human_pdm_score']:.3f} |"
+            f"| {g} | {s['scenes']} | {shares} | {s['good_share']:.3f} | {s['human_pdm_score']:.3f} |"
         )
     lines.append(
         "\nFirst violating step (0.1 s steps; DAC on the 0.5 s grid), quartiles over violating entries:\n"
@@ -71,13 +74,9 @@ def markdown(stats: dict, sampled: dict, command: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def plot_distributions(split, stats: dict, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
+def plot_distributions(split, scenes: np.ndarray, stats: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
-    scenes = np.arange(len(split))
     fig, axes = plt.subplots(2, 3, figsize=(15, 8))
     for ax, metric in zip(axes[0], ("pdm_score", "ep_safe", "pdms")):
         ax.hist(vocab_metric(split, metric, scenes).ravel(), bins=50, color="tab:blue")
@@ -114,9 +113,6 @@ def plot_distributions(split, stats: dict, path: Path) -> None:
 
 
 def plot_sampler(sampled: dict, path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(sampled), figsize=(5 * len(sampled), 3.8), sharey=True)
@@ -130,9 +126,6 @@ def plot_sampler(sampled: dict, path: Path) -> None:
 
 def plot_scene_rewards(split, vocab: np.ndarray, index: int, path: Path) -> None:
     """One scene's vocabulary coloured by several rewards (the paper's reward-distribution figure)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     scene = split.scene(index)
@@ -153,18 +146,20 @@ def main(cfg: DictConfig) -> None:
     job, vocab_cfg = job_from_config(cfg)
     sampler = SamplerConfig.from_dict(OmegaConf.to_container(cfg.sampler, resolve=True))
     split, vocab = open_store_split(job, vocab_cfg, cfg.split)
-    stats = split_statistics(split)
+    scenes = spread_scenes(len(split), cfg.max_scenes)
+    stats = split_statistics(split, scenes, cfg.good_score)
     metric = job.data.density.metric
     sampled = {
-        a: sampled_scores(split, metric, a, sampler.eps, cfg.draws_per_scene, cfg.seed) for a in cfg.alphas
+        a: sampled_scores(split, scenes, metric, a, sampler.eps, cfg.draws_per_scene, cfg.seed)
+        for a in cfg.alphas
     }
     out.mkdir(parents=True, exist_ok=True)
     command = "python data_stats.py " + " ".join(hydra.core.hydra_config.HydraConfig.get().overrides.task)
     (out / "summary.json").write_text(json.dumps(stats, indent=2))
-    (out / "README.md").write_text(markdown(stats, sampled, command.strip()))
-    plot_distributions(split, stats, out / "distributions.png")
+    (out / "README.md").write_text(markdown(stats, sampled, cfg.good_score, command.strip()))
+    plot_distributions(split, scenes, stats, out / "distributions.png")
     plot_sampler(sampled, out / "sampler_alpha.png")
-    for i in np.linspace(0, len(split) - 1, cfg.example_scenes).astype(int):
+    for i in spread_scenes(len(split), cfg.example_scenes):
         plot_scene_rewards(split, vocab, int(i), out / f"scene_{i}_rewards.png")
     print((out / "README.md").read_text())
 

@@ -4,6 +4,7 @@ scored in every scene, with the model inputs and targets, into a versioned, resu
     python label.py                          # every split, all logs, on every core given
     python label.py split=train shard=2/8    # one shard (any job array can run the n shards)
     python label.py -m shard=0/4,1/4,2/4,3/4 num_workers=1 hydra/launcher=joblib
+    python label.py split=none               # only the store's vocabulary and manifest (before a job array)
 
 A killed run resumes at the first unlabeled log when the same command is run again.
 """
@@ -14,17 +15,17 @@ import hydra
 from omegaconf import DictConfig
 
 from flowr2a.data.config import SPLITS, ShardSpec
-from flowr2a.data.pipeline import available_cores, job_from_config, label_shard
+from flowr2a.data.pipeline import available_cores, job_from_config, label_shard, prepare_store
 
 
 def parse_request(cfg: DictConfig) -> tuple[list[str], ShardSpec, int]:
-    splits = list(SPLITS) if cfg.split == "all" else [cfg.split]
+    splits = {"all": list(SPLITS), "none": []}.get(cfg.split, [cfg.split])
     if any(s not in SPLITS for s in splits):
-        raise ValueError(f"split={cfg.split!r}; allowed: {[*SPLITS, 'all']}")
+        raise ValueError(f"split={cfg.split!r}; allowed: {[*SPLITS, 'all', 'none']}")
     workers = available_cores() if cfg.num_workers is None else int(cfg.num_workers)
     if workers < 1:
         raise ValueError(f"num_workers={cfg.num_workers} must be >= 1 (or null for every core given)")
-    return splits, ShardSpec.parse(cfg.shard), workers
+    return splits, ShardSpec.parse(cfg.shard, cfg.num_shards), workers
 
 
 @hydra.main(version_base=None, config_path="conf", config_name="label")
@@ -33,8 +34,9 @@ def main(cfg: DictConfig) -> None:
     splits, shard, workers = parse_request(cfg)
     for split in splits:  # check every split's shard range before the first one starts
         shard.logs(job.data.split(split).num_logs)
+    path = prepare_store(job, vocab)[0]  # split=none stops here: the vocabulary and manifest, built once
     for split in splits:
-        path = label_shard(job, vocab, split, shard, workers)
+        label_shard(job, vocab, split, shard, workers)
     print(f"store: {path}")
 
 

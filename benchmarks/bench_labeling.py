@@ -102,8 +102,19 @@ def main() -> None:
     job = LabelJob(WorldConfig(), ScorerConfig(), FeatureConfig(), DataConfig())
     print(f"one core; {args.logs} logs x {job.world.log.frames_per_log} frames per size")
     print(
-        f"{'V':>6} {'vocab build s':>13} {'s/scene':>8} {'scenes/s':>9} {'reference s/scene':>18} {'ratio':>7}  breakdown s/scene"
+        f"stored Scene (scenes.npz, compressed): {scene_archive_bytes(job, args.logs) / 1024:.0f} KiB per scene"
     )
+    columns = (
+        "V",
+        "labels KiB",
+        "features KiB",
+        "vocab build s",
+        "s/scene",
+        "scenes/s",
+        "reference s/scene",
+        "ratio",
+    )
+    print(" ".join(f"{c:>{max(len(c), 6)}}" for c in columns) + "  breakdown s/scene")
     for size in args.sizes:
         vocab_cfg = dataclasses.replace(VocabConfig(), size=size)
         build_seconds, vocab = timed(build_vocabulary, job.world, vocab_cfg)
@@ -113,10 +124,9 @@ def main() -> None:
         reference += per_scene - stages["vocabulary"]  # the same world, features and encoding around it
         breakdown = " ".join(f"{k}={v:.3f}" for k, v in stages.items())
         labels, features = stored_bytes_per_scene(job, size)
-        print(
-            f"{size:>6} {labels / 1024:>10.1f} {features / 1024:>12.1f} {build_seconds:>13.1f} {per_scene:>8.3f} {1 / per_scene:>9.2f} {reference:>18.1f} "
-            f"{reference / per_scene:>7.0f}  {breakdown}"
-        )
+        row = (size, labels / 1024, features / 1024, build_seconds, per_scene, 1 / per_scene, reference)
+        cells = [f"{v:>{max(len(c), 6)}.{0 if c == 'V' else 2}f}" for c, v in zip(columns, row)]
+        print(" ".join(cells) + f" {reference / per_scene:>6.0f}  {breakdown}")
 
 
 if __name__ == "__main__":

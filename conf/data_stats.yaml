@@ -11,6 +11,8 @@ defaults:
 split: train
 alphas: [0.0, 0.6, 1.0]  # sampled-score histograms for these sampler alphas
 draws_per_scene: 20
+max_scenes: 2000  # statistics over at most this many scenes, evenly spread (null: all; the default has 1000)
+good_score: 0.8  # "good" vocabulary entries: PDM score above this
 example_scenes: 2  # BEV pictures of the vocabulary coloured by each reward, for this many scenes
 seed: 0
 out_dir: reports/dataset  # tables (Markdown + JSON) and figures; an existing folder is refused

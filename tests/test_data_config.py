@@ -33,6 +33,9 @@ def test_label_config_composes_with_paper_data_and_launchers(launcher):
     data = DataConfig.from_dict(OmegaConf.to_container(cfg.data, resolve=True))
     assert data.train.num_logs * 4 >= 40_000 and cfg.vocab.size == 8192
     assert data.density == DataConfig().density  # inherited from data/default
+    target = cfg.hydra.launcher._target_
+    expected = {"basic": "BasicLauncher", "joblib": "JoblibLauncher", "submitit_slurm": "SlurmLauncher"}
+    assert target.endswith(expected.get(launcher, "LocalLauncher")), target
 
 
 @pytest.mark.parametrize(
@@ -55,4 +58,6 @@ def test_fingerprint_is_canonical():
     b = fingerprint(sampler=SamplerConfig.from_dict({"alpha": 0.6}), data=DataConfig.from_dict({}))
     assert a == b
     assert a != fingerprint(data=DataConfig(), sampler=SamplerConfig(alpha=0.5))
-    assert fingerprint(x=1) != fingerprint(x=1.0)
+    # An integer given for a float field (`sampler.alpha=1` on the command line) is the same config.
+    assert SamplerConfig.from_dict({"alpha": 1}) == SamplerConfig(alpha=1.0)
+    assert fingerprint(s=SamplerConfig.from_dict({"alpha": 1})) == fingerprint(s=SamplerConfig(alpha=1.0))

@@ -92,7 +92,7 @@ def test_dataset_batches(store):
     _, _, split, vocab = store
     dataset = DenseRewardDataset(split, vocab, SamplerConfig(decoder_draws=5, selector_draws=3))
     batch = next(iter(dataset.loader(batch_size=4, shuffle=False)))
-    assert batch["bev_input"].shape == (4, 8, 64, 64)
+    assert batch["input/bev_input"].shape == (4, 8, 64, 64)
     assert batch["decoder/trajectory"].shape == (4, 5, 8, 3)
     assert batch["selector/ttc_time"].shape == (4, 3, 40)
     assert batch["decoder/ego_area"].shape == (4, 5, 8, 2)
@@ -101,7 +101,7 @@ def test_dataset_batches(store):
     nc = decode("nc", split.gather("vocab.nc", np.arange(4)))  # (4, V)
     np.testing.assert_array_equal(batch["decoder/nc"].numpy(), np.take_along_axis(nc, index, axis=1))
     single = dataset[2]
-    assert single["bev_input"].shape == (8, 64, 64) and single["decoder/index"].shape == (5,)
+    assert single["input/bev_input"].shape == (8, 64, 64) and single["decoder/index"].shape == (5,)
 
 
 def test_vocabulary_of_another_size_is_refused(store):
@@ -166,6 +166,12 @@ def test_bad_shard_specs(text, message):
         ShardSpec.parse(text)
 
 
+def test_index_with_num_shards_is_a_shard_spec():
+    assert ShardSpec.parse(3, 64) == ShardSpec(3, 64) == ShardSpec.parse("3/64")
+    with pytest.raises(ValueError, match="index 64 is out of range 0 .. 63"):
+        ShardSpec.parse("64", 64)
+
+
 def test_more_shards_than_logs_is_refused():
     with pytest.raises(ValueError, match="n=5 exceeds the split's 3 logs"):
         ShardSpec(0, 5).logs(3)
@@ -189,12 +195,69 @@ def test_damaged_files_are_detected_by_name(store, tmp_path, damage):
     else:
         victim.unlink()
     expected = {"truncate": "truncated", "flip": "corrupted", "delete": "missing"}[damage]
-    with pytest.raises(StoreError, match=f"{victim.name}.*{expected}|{expected}"):
+    with pytest.raises(StoreError, match=expected) as error:
         open_store_split(job2, vocab_cfg, "train")
-    try:
+    assert str(victim) in str(error.value)
+
+
+def _copy_store(job: LabelJob, vocab_cfg: VocabConfig, root: Path) -> tuple[LabelJob, Path]:
+    import shutil
+
+    src = store_path(job.data.root, store_fingerprint(job, vocab_cfg))
+    shutil.copytree(src, root / src.name)
+    return dataclasses.replace(job, data=dataclasses.replace(job.data, root=str(root))), root / src.name
+
+
+def test_a_swapped_vocabulary_or_foreign_shard_is_refused(store, tmp_path):
+    job, vocab_cfg, _, vocab = store
+    from flowr2a.data.vocabulary_file import save_vocabulary
+
+    job2, path = _copy_store(job, vocab_cfg, tmp_path / "a")
+    save_vocabulary(path / "vocabulary.npy", vocab[::-1].copy(), "another")  # same V, other trajectories
+    with pytest.raises(StoreError, match="is not the vocabulary this store was labeled with"):
         open_store_split(job2, vocab_cfg, "train")
-    except StoreError as error:
-        assert str(victim) in str(error)
+    job3, path = _copy_store(job, vocab_cfg, tmp_path / "b")
+    record_path = next(path.glob("train/shard_*/shard.json"))
+    record = json.loads(record_path.read_text())
+    record["fingerprint"] = "0" * 64
+    record_path.write_text(json.dumps(record))
+    with pytest.raises(StoreError, match="it belongs to another store") as error:
+        open_store_split(job3, vocab_cfg, "train")
+    assert str(record_path) in str(error.value)
+
+
+def test_a_consolidation_killed_half_way_is_redone(store, tmp_path, monkeypatch):
+    job, vocab_cfg, split, _ = store
+    import flowr2a.data.shard_writer as shard_writer
+
+    job2 = dataclasses.replace(job, data=dataclasses.replace(job.data, root=str(tmp_path)))
+    real_replace = os.replace
+
+    def die_on_publish(src, dst):
+        if str(src).endswith(".staging"):
+            raise KeyboardInterrupt("killed while publishing the shard")
+        real_replace(src, dst)
+
+    monkeypatch.setattr(shard_writer.os, "replace", die_on_publish)
+    with pytest.raises(KeyboardInterrupt):
+        label_shard(job2, vocab_cfg, "train", ShardSpec(0, 1))
+    monkeypatch.setattr(shard_writer.os, "replace", real_replace)
+    path = store_path(job2.data.root, store_fingerprint(job2, vocab_cfg))
+    assert list(path.glob("train/*.staging")) and list(path.glob("train/*.partial/log_*.npz"))
+    label_shard(job2, vocab_cfg, "train", ShardSpec(0, 1))  # consolidates again, labels nothing
+    assert not list(path.glob("train/*.staging")) and not list(path.glob("train/*.partial"))
+    again, _ = open_store_split(job2, vocab_cfg, "train")
+    for name in ("vocab.ttc_time", "vocab.density", "bev_input"):
+        np.testing.assert_array_equal(again.column(name), split.column(name), err_msg=name)
+
+
+def test_worker_processes_label_the_same_store(store, tmp_path):
+    job, vocab_cfg, split, _ = store
+    job2 = dataclasses.replace(job, data=dataclasses.replace(job.data, root=str(tmp_path)))
+    label_shard(job2, vocab_cfg, "train", ShardSpec(0, 1), num_workers=2)
+    pooled, _ = open_store_split(job2, vocab_cfg, "train")
+    for name in ("token", "vocab.pdm_score", "vocab.ego_area", "human.epdms", "bev_semantic"):
+        np.testing.assert_array_equal(pooled.column(name), split.column(name), err_msg=name)
 
 
 def test_unfinished_split_names_the_missing_shards_and_ensure_labeled_finishes_it(store, tmp_path, capsys):
@@ -226,6 +289,14 @@ def _label_command(root: Path, logs: int) -> list[str]:
 def _tree(root: Path) -> dict[str, bytes]:
     store = next(root.glob("dense_*"))
     return {str(p.relative_to(store)): p.read_bytes() for p in sorted(store.rglob("*")) if p.is_file()}
+
+
+def test_split_none_builds_only_the_vocabulary_and_manifest(tmp_path):
+    command = [c for c in _label_command(tmp_path, 4) if c != "split=train"] + ["split=none"]
+    subprocess.run(command, cwd=ROOT, check=True, capture_output=True, timeout=300)
+    store = next(tmp_path.glob("dense_*"))
+    assert (store / "vocabulary.npy").is_file() and (store / "manifest.json").is_file()
+    assert not any((store / split).exists() for split in ("train", "val", "test"))
 
 
 def test_killed_run_resumes_and_matches_an_uninterrupted_run(tmp_path):
@@ -266,3 +337,48 @@ def test_killed_run_resumes_and_matches_an_uninterrupted_run(tmp_path):
     assert not differing, differing
     manifest = json.loads(clean_tree["manifest.json"])
     assert manifest["configs"]["data"]["train"]["num_logs"] == logs
+
+
+# ------------------------------------------------------------------------------------------ statistics
+def test_statistics_agree_with_the_decoded_labels(store):
+    from flowr2a.data.statistics import sampled_scores, split_statistics, vocab_metric
+
+    _, _, split, _ = store
+    scenes = np.arange(len(split))
+    stats = split_statistics(split, scenes, good_score=0.8)
+    nc = vocab_metric(split, "nc", scenes)
+    assert stats["all"]["violation_share"]["nc"] == pytest.approx(float(np.mean(nc < 1)))
+    steps = split.column("vocab.collision_step")
+    assert stats["all"]["onset_step_quartiles"]["nc"][1] == pytest.approx(float(np.median(steps[steps >= 0])))
+    assert sum(stats[g]["scenes"] for g in stats if g != "all") == len(split)
+    pdm = vocab_metric(split, "pdm_score", scenes)
+    uniform = sampled_scores(split, scenes, "pdm_score", 0.0, 1e-3, 4000, seed=0)
+    assert uniform.mean() == pytest.approx(float(pdm.mean()), abs=0.02)
+    balanced = sampled_scores(split, scenes, "pdm_score", 1.0, 1e-3, 4000, seed=0)
+    assert np.mean(balanced == 0) < np.mean(uniform == 0)  # the zero spike loses weight
+
+
+def test_data_stats_writes_its_report(store, tmp_path):
+    job, _, _, _ = store
+    out = tmp_path / "report"
+    command = [
+        sys.executable,
+        str(ROOT / "data_stats.py"),
+        f"data.root={job.data.root}",
+        "data.train.num_logs=3",
+        "data.val.num_logs=1",
+        "data.test.num_logs=1",
+        f"out_dir={out}",
+        "example_scenes=1",
+        f"hydra.run.dir={tmp_path}/hydra",
+        *TINY_VOCAB_OVERRIDES,
+    ]
+    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert {"README.md", "summary.json", "distributions.png", "sampler_alpha.png"} <= {
+        p.name for p in out.iterdir()
+    }
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["all"]["scenes"] == 12
+    refused = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    assert refused.returncode != 0 and "already holds results" in refused.stderr

@@ -12,7 +12,9 @@ from flowr2a.data.sampler import draw_pairs, inverse_density_weights
 
 def skewed_scores(rng, v=2000):
     """Mostly zeros and low scores, few high ones: the shape of a vocabulary's PDM scores in a scene."""
-    return np.concatenate([np.zeros(v // 2), rng.beta(1, 6, v // 2 - v // 10), rng.uniform(0.85, 1.0, v // 10)])
+    return np.concatenate(
+        [np.zeros(v // 2), rng.beta(1, 6, v // 2 - v // 10), rng.uniform(0.85, 1.0, v // 10)]
+    )
 
 
 def test_density_is_the_scipy_kde_at_each_score():
@@ -34,7 +36,8 @@ def test_alpha_zero_is_uniform_over_trajectories():
 
 def test_alpha_one_is_inverse_density_and_uniform_over_score_bins():
     rng = np.random.default_rng(2)
-    scores = np.concatenate([rng.beta(1, 8, 1400), rng.uniform(0, 1, 600)])  # skewed, support on all of [0, 1]
+    # Skewed, with support on all of [0, 1].
+    scores = np.concatenate([rng.beta(1, 8, 1400), rng.uniform(0, 1, 600)])
     density = score_density(scores, DensityConfig())
     eps = 1e-3
     weights = inverse_density_weights(density, alpha=1.0, eps=eps)
@@ -54,7 +57,9 @@ def test_alpha_one_is_inverse_density_and_uniform_over_score_bins():
 
 def test_draws_are_separate_distinct_and_follow_the_weights():
     rng = np.random.default_rng(3)
-    density = np.stack([score_density(skewed_scores(rng, 400), DensityConfig()) for _ in range(3)])  # (3, 400)
+    density = np.stack(
+        [score_density(skewed_scores(rng, 400), DensityConfig()) for _ in range(3)]
+    )  # (3, 400)
     torch.manual_seed(0)
     decoder, selector = draw_pairs(density, SamplerConfig(decoder_draws=20, selector_draws=7))
     assert decoder.shape == (3, 20) and selector.shape == (3, 7)

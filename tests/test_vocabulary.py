@@ -12,19 +12,17 @@ import pytest
 import yaml
 from hydra import compose, initialize
 
+from flowr2a.data.coverage import coverage
+from flowr2a.data.kmeans import kmeans
 from flowr2a.data.vocabulary import (
     VocabConfig,
     build_vocabulary,
-    coverage,
     gtrs_view,
     human_futures,
-    kmeans,
-    load_vocabulary,
     perturb,
-    save_vocabulary,
-    sidecar_path,
     source_world,
 )
+from flowr2a.data.vocabulary_file import load_vocabulary, save_vocabulary, sidecar_path
 from flowr2a.world.config import WorldConfig
 
 REPO = Path(__file__).resolve().parents[1]
@@ -116,6 +114,29 @@ def test_load_errors_name_the_file(tmp_path, tiny_vocab):
     sidecar_path(path).unlink()
     with pytest.raises(FileNotFoundError, match="vocabulary.json"):
         load_vocabulary(path)
+
+
+def test_a_sidecar_without_its_npy_is_no_vocabulary(tmp_path, tiny_vocab, monkeypatch):
+    """The sidecar is written first and the .npy last, so a save killed between the two leaves a sidecar
+    alone: no vocabulary (load names the missing .npy, a builder checking for the .npy rebuilds)."""
+    path = tmp_path / "vocabulary.npy"
+
+    def killed(f, *args, **kwargs):  # the process dies half-way through writing the array
+        f.write(b"\x93NUMPY half")
+        raise KeyboardInterrupt
+
+    with monkeypatch.context() as m:
+        m.setattr(np, "save", killed)
+        with pytest.raises(KeyboardInterrupt):
+            save_vocabulary(path, tiny_vocab, "fp")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["vocabulary.json"]  # no .npy, no temp file
+    assert yaml.safe_load(sidecar_path(path).read_text())["config_fingerprint"] == "fp"
+    with pytest.raises(FileNotFoundError, match=r"vocabulary\.npy does not exist"):
+        load_vocabulary(path)
+
+    save_vocabulary(path, tiny_vocab, "fp")  # the next run rebuilds over the orphaned sidecar
+    np.testing.assert_array_equal(load_vocabulary(path, expected_size=256), tiny_vocab)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["vocabulary.json", "vocabulary.npy"]
 
 
 # ========================================================================================== config

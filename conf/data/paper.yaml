@@ -1,6 +1,7 @@
 # Paper-size data for a cluster (navtrain has ~100k scenes, navtest ~12k): 50k training scenes.
 # Use with vocab=paper; label with a job array, e.g.
-#   python label.py -m data=paper vocab=paper split=train shard='range(0,200)' ...  (see README)
+#   python label.py data=paper vocab=paper split=none          (the vocabulary, once)
+#   python label.py -m data=paper vocab=paper split=train shard='range(0,200)' num_shards=200 ...  (README)
 defaults:
   - default
   - _self_

@@ -42,5 +42,7 @@ def from_dict(cls: type, data: Any, path: str):
                 raise ValueError(f"{where}={list(value)} is an empty range (low > high)")
         elif typing.get_origin(hint) is dict or hint is dict:
             value = dict(value)
+        elif hint is float and isinstance(value, int) and not isinstance(value, bool):
+            value = float(value)  # `x=1` on the command line is the same config as `x=1.0` (one fingerprint)
         kwargs[key] = value
     return cls(**kwargs)

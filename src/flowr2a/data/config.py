@@ -99,11 +99,19 @@ class ShardSpec:
     count: int
 
     @classmethod
-    def parse(cls, text: str) -> ShardSpec:
-        match = re.fullmatch(r"\s*(\d+)\s*/\s*(\d+)\s*", str(text))
-        if not match:
-            raise ValueError(f"shard={text!r}: expected 'i/n' with integers 0 <= i < n, e.g. shard=0/4")
-        index, count = int(match.group(1)), int(match.group(2))
+    def parse(cls, text: str | int, num_shards: int | None = None) -> ShardSpec:
+        """'i/n', or an index i with `num_shards` n (what Hydra's range() sweeps give: shard=range(0,64))."""
+        if num_shards is not None and re.fullmatch(r"\s*\d+\s*", str(text)):
+            index, count = int(text), int(num_shards)
+        elif match := re.fullmatch(r"\s*(\d+)\s*/\s*(\d+)\s*", str(text)):
+            index, count = int(match.group(1)), int(match.group(2))
+            if num_shards is not None and int(num_shards) != count:
+                raise ValueError(f"shard={text!r} disagrees with num_shards={num_shards}; give one of them")
+        else:
+            raise ValueError(
+                f"shard={text!r}: expected 'i/n' with integers 0 <= i < n (e.g. shard=0/4), or an index with "
+                "num_shards=n"
+            )
         if count < 1 or not 0 <= index < count:
             raise ValueError(f"shard={text!r}: index {index} is out of range 0 .. {count - 1} for n={count}")
         return cls(index, count)

@@ -1,6 +1,7 @@
 """A map-style torch Dataset over one labeled split: per scene its model inputs and targets, plus two
 inverse-density draws of (a, r) pairs from the vocabulary, one for the flow decoder and one for the mode
-selector. Batches are gathered in one vectorised read (`__getitems__`) instead of item by item."""
+selector. Batches are gathered in one vectorised read (`__getitems__`) instead of item by item, as numpy
+arrays; `loader()` turns them into tensors in the consuming process."""
 
 from __future__ import annotations
 
@@ -12,16 +13,12 @@ from flowr2a.data.config import SamplerConfig
 from flowr2a.data.label_schema import BINARY, METRICS, bits_at, decode
 from flowr2a.data.sampler import draw_pairs
 from flowr2a.data.store import SplitStore
+from flowr2a.data.vocabulary import gtrs_view
 
-SCENE_FIELDS = (
-    "bev_input",
-    "ego_status",
-    "command",
-    "bev_semantic",
-    "agent_boxes",
-    "agent_valid",
-    "human_poses",
-)
+# Batch keys say what a model may consume: `input/...` (what the planner sees), `target/...` (ground truth
+# for losses), `decoder/...` and `selector/...` (the drawn (a, r) pairs), `human/...` (the human's labels).
+INPUT_FIELDS = ("bev_input", "ego_status", "command")
+TARGET_FIELDS = ("bev_semantic", "agent_boxes", "agent_valid", "human_poses")
 DRAWS = ("decoder", "selector")
 
 
@@ -29,7 +26,7 @@ class DenseRewardDataset(Dataset):
     def __init__(self, split: SplitStore, vocab: np.ndarray, sampler: SamplerConfig):
         self.split = split
         self.sampler = sampler
-        self.vocab_poses = torch.from_numpy(np.ascontiguousarray(vocab[:, 4::5]))  # (V, 8, 3) at 0.5 s
+        self.vocab_poses = np.ascontiguousarray(gtrs_view(vocab))  # (V, 8, 3) at 0.5 s; checks the shape
         stored = split.shards[0].arrays["vocab.density"].shape[1]
         if stored != len(vocab):
             raise ValueError(
@@ -39,21 +36,22 @@ class DenseRewardDataset(Dataset):
     def __len__(self) -> int:
         return len(self.split)
 
-    def __getitem__(self, index: int) -> dict[str, torch.Tensor]:
+    def __getitem__(self, index: int) -> dict[str, np.ndarray]:
         return {k: v[0] for k, v in self.__getitems__([index]).items()}
 
-    def __getitems__(self, indices) -> dict[str, torch.Tensor]:
+    def __getitems__(self, indices) -> dict[str, np.ndarray]:
         scenes = np.asarray(indices, dtype=np.int64)  # (B,)
-        batch = {name: _tensor(self.split.gather(name, scenes)) for name in SCENE_FIELDS}
-        batch["scene_index"] = torch.from_numpy(scenes)
+        batch = {f"input/{name}": _standard(self.split.gather(name, scenes)) for name in INPUT_FIELDS}
+        batch.update({f"target/{name}": _standard(self.split.gather(name, scenes)) for name in TARGET_FIELDS})
+        batch["scene_index"] = scenes
         draws = draw_pairs(self.split.gather("vocab.density", scenes), self.sampler)
         for prefix, entries in zip(DRAWS, draws):
-            batch[f"{prefix}/index"] = torch.from_numpy(entries)  # (B, n)
-            batch[f"{prefix}/trajectory"] = self.vocab_poses[batch[f"{prefix}/index"]]  # (B, n, 8, 3)
+            batch[f"{prefix}/index"] = entries  # (B, n)
+            batch[f"{prefix}/trajectory"] = self.vocab_poses[entries]  # (B, n, 8, 3)
             for metric in METRICS:
-                batch[f"{prefix}/{metric}"] = _tensor(self.vocab_labels(metric, scenes, entries))
+                batch[f"{prefix}/{metric}"] = _standard(self.vocab_labels(metric, scenes, entries))
         for metric in METRICS:
-            batch[f"human/{metric}"] = _tensor(decode(metric, self.split.gather(f"human.{metric}", scenes)))
+            batch[f"human/{metric}"] = _standard(decode(metric, self.split.gather(f"human.{metric}", scenes)))
         return batch
 
     def vocab_labels(self, metric: str, scenes: np.ndarray, entries: np.ndarray) -> np.ndarray:
@@ -64,9 +62,9 @@ class DenseRewardDataset(Dataset):
             return bits_at(packed, entries).astype(np.float32)
         return decode(metric, self.split.gather_entries(name, scenes, entries))
 
-    def loader(self, batch_size: int, shuffle: bool, num_workers: int = 0, **kwargs) -> DataLoader:
-        """A DataLoader that keeps the batched reads (no per-item collation)."""
-        return DataLoader(
+    def loader(self, batch_size: int, shuffle: bool, num_workers: int = 0, **kwargs) -> TensorBatchLoader:
+        """A DataLoader of tensor batches that keeps the batched reads (no per-item collation)."""
+        return TensorBatchLoader(
             self,
             batch_size=batch_size,
             shuffle=shuffle,
@@ -76,13 +74,23 @@ class DenseRewardDataset(Dataset):
         )
 
 
+class TensorBatchLoader(DataLoader):
+    """Workers send numpy batches, which become tensors here, in the consuming process: one pickle per batch
+    instead of one shared-memory handle per tensor (~110 fields: 6x the batches/s with 2 workers)."""
+
+    def __iter__(self):
+        for batch in super().__iter__():
+            yield {name: torch.from_numpy(array) for name, array in batch.items()}
+
+
 def _keep_batch(batch):
     return batch
 
 
-def _tensor(array: np.ndarray) -> torch.Tensor:
+def _standard(array: np.ndarray) -> np.ndarray:
+    """float32 for scores, int64 for codes and steps (what torch losses and embeddings take)."""
     if array.dtype in (np.float16, np.float64):
-        array = array.astype(np.float32)
-    elif array.dtype in (np.int8, np.int16, np.int32, np.uint16):
-        array = array.astype(np.int64)
-    return torch.from_numpy(np.ascontiguousarray(array))
+        return array.astype(np.float32)
+    if array.dtype in (np.int8, np.int16, np.int32, np.uint16):
+        return array.astype(np.int64)
+    return np.ascontiguousarray(array)

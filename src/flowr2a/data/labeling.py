@@ -19,6 +19,12 @@ from flowr2a.world.generator import generate_log
 from flowr2a.world.scene import Scene
 
 SCENE_PREFIX = "scene/"  # chunk keys of stored scenes: scene/<frame>/<field>
+IDENTIFIER_DTYPES = {
+    "token": np.dtype("S16"),
+    "scene_type": np.dtype("S32"),
+    "frame_index": np.dtype(np.int16),
+    "log_index": np.dtype(np.int32),
+}
 
 
 @dataclass(frozen=True)
@@ -46,9 +52,8 @@ def label_scene(scene: Scene, vocab: np.ndarray, job: LabelJob) -> dict[str, np.
     row.update({f"human.{k}": v[0] for k, v in encode(human_result, packed=False).items()})
     row["vocab.density"] = score_density(getattr(vocab_result, job.data.density.metric), job.data.density)
     row.update(build_features(scene, job.features))
-    row["token"] = np.array(scene.token, dtype="S16")
-    row["scene_type"] = np.array(scene.scene_type, dtype="S32")
-    row["frame_index"] = np.array(scene.frame_index, dtype=np.int8)
+    for name in ("token", "scene_type", "frame_index"):
+        row[name] = np.array(getattr(scene, name), dtype=IDENTIFIER_DTYPES[name])
     return row
 
 
@@ -57,7 +62,7 @@ def label_log(split: str, log_index: int, vocab: np.ndarray, job: LabelJob) -> d
     scenes = generate_log(job.world, job.data.seed, split, log_index)
     rows = [label_scene(scene, vocab, job) for scene in scenes]
     chunk = {key: np.stack([row[key] for row in rows]) for key in rows[0]}
-    chunk["log_index"] = np.full(len(scenes), log_index, dtype=np.int32)
+    chunk["log_index"] = np.full(len(scenes), log_index, dtype=IDENTIFIER_DTYPES["log_index"])
     if job.data.store_scenes:
         for frame, scene in enumerate(scenes):
             chunk.update({f"{SCENE_PREFIX}{frame}/{k}": v for k, v in scene.to_arrays().items()})

@@ -18,8 +18,8 @@ from tqdm import tqdm
 
 from flowr2a.data.config import DataConfig, ShardSpec
 from flowr2a.data.features import FeatureConfig, feature_specs
-from flowr2a.data.label_schema import label_specs
-from flowr2a.data.labeling import LabelJob, label_log
+from flowr2a.data.label_schema import TTC_TIME_RESOLUTION, label_specs
+from flowr2a.data.labeling import IDENTIFIER_DTYPES, LabelJob, label_log
 from flowr2a.data.shard_writer import ShardWriter
 from flowr2a.data.store import (
     FORMAT_VERSION,
@@ -30,8 +30,9 @@ from flowr2a.data.store import (
     open_split,
     store_path,
 )
-from flowr2a.data.store_files import StoreError, read_json, sha256_of
-from flowr2a.data.vocabulary import VocabConfig, build_vocabulary, load_vocabulary, save_vocabulary
+from flowr2a.data.store_files import StoreError, exclusive, read_json, sha256_of
+from flowr2a.data.vocabulary import VocabConfig, build_vocabulary
+from flowr2a.data.vocabulary_file import load_vocabulary, save_vocabulary
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.scorer import required_steps
 from flowr2a.tracking.fingerprint import canonical, fingerprint
@@ -40,7 +41,10 @@ from flowr2a.world.config import WorldConfig
 
 def job_from_config(cfg: DictConfig) -> tuple[LabelJob, VocabConfig]:
     """The labeling job of a composed config (strict: unknown keys and bad values fail here)."""
-    node = lambda key: OmegaConf.to_container(cfg[key], resolve=True)
+
+    def node(key: str) -> dict:
+        return OmegaConf.to_container(cfg[key], resolve=True)
+
     data_node = node("data")
     data_node["root"] = hydra.utils.to_absolute_path(str(data_node.get("root", DataConfig.root)))
     data = DataConfig.from_dict(data_node)
@@ -53,13 +57,18 @@ def job_from_config(cfg: DictConfig) -> tuple[LabelJob, VocabConfig]:
     return job, VocabConfig.from_dict(node("vocab"))
 
 
+VOCAB_REPORT_ONLY = ("holdout_split", "holdout_logs")  # coverage-report settings; they change no label
+
+
 def store_configs(job: LabelJob, vocab: VocabConfig) -> dict:
-    """What determines the stored content: the data config without where it lives or how it is read."""
+    """What determines the stored content: not where the store lives, how it is read, or which held-out
+    logs the vocabulary's coverage report uses."""
     data = dataclasses.replace(job.data, root="", verify_checksums=True)
+    vocab_content = {k: v for k, v in canonical(vocab).items() if k not in VOCAB_REPORT_ONLY}
     return {
         "format_version": FORMAT_VERSION,
         "world": job.world,
-        "vocab": vocab,
+        "vocab": vocab_content,
         "sim": job.label_scorer,
         "features": job.features,
         "data": data,
@@ -72,14 +81,8 @@ def store_fingerprint(job: LabelJob, vocab: VocabConfig) -> str:
 
 def field_specs(job: LabelJob, vocab_size: int) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
     """Per-scene shape and dtype of every stored field (labels, features, identifiers)."""
-    specs = {**label_specs(vocab_size), **feature_specs(job.features)}
-    specs.update(
-        token=((), np.dtype("S16")),
-        scene_type=((), np.dtype("S32")),
-        frame_index=((), np.dtype(np.int8)),
-        log_index=((), np.dtype(np.int32)),
-    )
-    return specs
+    identifiers = {name: ((), dtype) for name, dtype in IDENTIFIER_DTYPES.items()}
+    return {**label_specs(vocab_size), **feature_specs(job.features), **identifiers}
 
 
 def validate_job(job: LabelJob) -> None:
@@ -90,15 +93,24 @@ def validate_job(job: LabelJob) -> None:
             f"world.log.object_horizon_steps={job.world.log.object_horizon_steps}: scoring needs >= {needed} "
             "object steps (the TTC-time projection runs past the 4 s horizon)"
         )
+    cap = job.label_scorer.ttc_time_horizon
+    if cap > 255 * TTC_TIME_RESOLUTION:
+        raise ValueError(
+            f"sim.ttc_time_horizon={cap}: the store keeps ttc_time in uint8 tenths of a second, at most "
+            f"{255 * TTC_TIME_RESOLUTION:.1f} s"
+        )
+    frames = job.world.log.frames_per_log
+    if frames > np.iinfo(IDENTIFIER_DTYPES["frame_index"]).max + 1:
+        raise ValueError(f"world.log.frames_per_log={frames} exceeds what the store's frame_index holds")
 
 
 def ensure_vocabulary(path: Path, job: LabelJob, vocab_cfg: VocabConfig) -> np.ndarray:
-    """The store's vocabulary: built once (deterministic, so concurrent shard jobs agree), then loaded."""
+    """The store's vocabulary: built once by the first job (the others wait on the lock), then loaded."""
     target = path / "vocabulary.npy"
-    vocab_fp = fingerprint(world=job.world, vocab=vocab_cfg)
-    if not target.exists():
-        path.mkdir(parents=True, exist_ok=True)
-        save_vocabulary(target, build_vocabulary(job.world, vocab_cfg), vocab_fp)
+    with exclusive(path / "store.lock"):
+        if not target.exists():
+            vocab_fp = fingerprint(world=job.world, vocab=vocab_cfg)
+            save_vocabulary(target, build_vocabulary(job.world, vocab_cfg), vocab_fp)
     return load_vocabulary(target, expected_size=vocab_cfg.size)
 
 
@@ -127,6 +139,7 @@ def label_shard(
     writer = ShardWriter(path / split, shard, logs)
     if writer.is_finished():
         print(f"{split} {shard.name}: finished earlier, kept ({writer.final})")
+        writer.remove_leftovers()
         return path
     pending = writer.pending_logs()
     if len(pending) < len(logs):
@@ -197,5 +210,10 @@ def open_store_split(job: LabelJob, vocab_cfg: VocabConfig, split: str) -> tuple
             f"has {fp[:16]}; differing keys: {keys[:12]}"
         )
     vocab = load_vocabulary(path / "vocabulary.npy", expected_size=vocab_cfg.size)
+    if sha256_of(path / "vocabulary.npy") != found["vocabulary"]["sha256"]:
+        raise StoreError(
+            f"{path / 'vocabulary.npy'} is not the vocabulary this store was labeled with "
+            f"(its SHA-256 differs from {path / 'manifest.json'})"
+        )
     specs = field_specs(job, len(vocab))
-    return open_split(path, split, specs, job.data.verify_checksums), vocab
+    return open_split(path, split, specs, fp, job.data.verify_checksums), vocab

@@ -48,7 +48,7 @@ def metric_summary(values: np.ndarray, metric: str) -> dict:
     }
 
 
-def group_statistics(split: SplitStore, scenes: np.ndarray) -> dict:
+def group_statistics(split: SplitStore, scenes: np.ndarray, good_score: float) -> dict:
     """Distributions, violation shares and onset quartiles over the (scene, entry) pairs of `scenes`."""
     values = {m: vocab_metric(split, m, scenes) for m in DISTRIBUTION_METRICS}
     violating = {m: values[m] < 1 for m in HARD_CONSTRAINTS}
@@ -65,30 +65,41 @@ def group_statistics(split: SplitStore, scenes: np.ndarray) -> dict:
             m: np.percentile(s[s >= 0], [25, 50, 75]).tolist() if (s >= 0).any() else None
             for m, s in onsets.items()
         },
-        "entries_with_pdm_score_above_0.8": float(np.mean(values["pdm_score"] > 0.8)),
+        "good_share": float(np.mean(values["pdm_score"] > good_score)),
         "human_pdm_score": float(decode("pdm_score", split.gather("human.pdm_score", scenes)).mean()),
     }
     return stats
 
 
-def split_statistics(split: SplitStore) -> dict:
-    """`group_statistics` for the whole split and for each scene type."""
-    types = np.char.decode(split.column("scene_type"))
-    out = {"all": group_statistics(split, np.arange(len(split)))}
+def split_statistics(split: SplitStore, scenes: np.ndarray, good_score: float) -> dict:
+    """`group_statistics` over `scenes` of the split, all together and per scene type."""
+    types = np.char.decode(split.gather("scene_type", scenes))
+    out = {"all": group_statistics(split, scenes, good_score)}
     for name in sorted(set(types)):
-        out[name] = group_statistics(split, np.flatnonzero(types == name))
+        out[name] = group_statistics(split, scenes[types == name], good_score)
     return out
 
 
 def sampled_scores(
-    split: SplitStore, metric: str, alpha: float, eps: float, draws: int, seed: int
+    split: SplitStore, scenes: np.ndarray, metric: str, alpha: float, eps: float, draws: int, seed: int
 ) -> np.ndarray:
-    """Scores of `draws` inverse-density draws per scene (with replacement), all scenes -> (N * draws,)."""
+    """Scores of `draws` inverse-density draws per scene (with replacement) -> (len(scenes) * draws,)."""
     rng = np.random.default_rng(seed)
-    scenes = np.arange(len(split))
-    probabilities = inverse_density_weights(split.gather("vocab.density", scenes), alpha, eps)  # (N, V)
-    scores = vocab_metric(split, metric, scenes)  # (N, V)
-    cumulative = probabilities.cumsum(axis=1)
-    picks = (cumulative[:, None, :] < rng.random((len(scenes), draws, 1))).sum(-1)  # (N, draws) inverse CDF
-    picks = np.minimum(picks, scores.shape[1] - 1)
-    return np.take_along_axis(scores, picks, axis=1).ravel()
+    picked = []
+    for scene in scenes:  # one scene at a time: (V,) rows, however large the split
+        probabilities = inverse_density_weights(
+            split.gather("vocab.density", np.array([scene]))[0], alpha, eps
+        )
+        scores = vocab_metric(split, metric, np.array([scene]))[0]  # (V,)
+        picks = np.searchsorted(
+            probabilities.cumsum(), rng.random(draws) * probabilities.sum()
+        )  # inverse CDF
+        picked.append(scores[np.minimum(picks, len(scores) - 1)])
+    return np.concatenate(picked)
+
+
+def spread_scenes(num_scenes: int, max_scenes: int | None) -> np.ndarray:
+    """All scene indices, or `max_scenes` of them evenly spread (statistics of a paper-size split)."""
+    if max_scenes is None or max_scenes >= num_scenes:
+        return np.arange(num_scenes)
+    return np.unique(np.linspace(0, num_scenes - 1, max_scenes).astype(np.int64))

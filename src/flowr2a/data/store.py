@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from flowr2a.data.config import ShardSpec
-from flowr2a.data.store_files import StoreError, open_npy, read_json, verify_file, write_json
+from flowr2a.data.store_files import StoreError, exclusive, open_npy, read_json, verify_file, write_json
 from flowr2a.world.scene import Scene
 
 FORMAT_VERSION = 1
@@ -45,15 +45,15 @@ def differing_keys(a: dict, b: dict, prefix: str = "") -> list[str]:
 def ensure_manifest(path: Path, manifest: dict) -> None:
     """Write the manifest of a new store, or check that an existing store was made from the same configs."""
     target = path / "manifest.json"
-    if target.exists():
-        check_manifest(read_json(target, "store manifest"), manifest, target)
-        return
-    path.mkdir(parents=True, exist_ok=True)
-    write_json(target, manifest)  # equal configs give equal bytes: concurrent shard jobs may race harmlessly
+    with exclusive(path / "store.lock"):
+        if not target.exists():
+            write_json(target, manifest)
+            return
+    check_manifest(read_json(target, "store manifest"), manifest, target)
 
 
 def check_manifest(found: dict, expected: dict, where: Path) -> None:
-    if found.get("fingerprint") != expected.get("fingerprint") or found != expected:
+    if found != expected:
         keys = differing_keys(found, expected)
         raise StoreError(
             f"{where} was made from another configuration (fingerprint {found.get('fingerprint', '?')[:16]}, "
@@ -66,9 +66,9 @@ def ensure_sharding(split_dir: Path, num_logs: int, shard: ShardSpec) -> None:
     """The first run of a split fixes its shard count; later runs must use the same n."""
     target = split_dir / "sharding.json"
     wanted = {"num_logs": num_logs, "num_shards": shard.count}
-    if not target.exists():
-        split_dir.mkdir(parents=True, exist_ok=True)
-        write_json(target, wanted)
+    with exclusive(split_dir / "sharding.lock"):  # two first jobs with different n: one of them fails
+        if not target.exists():
+            write_json(target, wanted)
     found = read_json(target, "sharding record")
     if found != wanted:
         raise StoreError(
@@ -94,8 +94,15 @@ class Shard:
             return Scene.from_arrays({k[len(prefix) :]: data[k] for k in data.files if k.startswith(prefix)})
 
 
-def open_shard(path: Path, specs: dict[str, tuple[tuple[int, ...], np.dtype]], checksum: bool) -> Shard:
+def open_shard(
+    path: Path, specs: dict[str, tuple[tuple[int, ...], np.dtype]], fingerprint: str, checksum: bool
+) -> Shard:
     record = read_json(path / "shard.json", "shard record")
+    if record.get("fingerprint") != fingerprint:
+        raise StoreError(
+            f"{path / 'shard.json'} was labeled under fingerprint {str(record.get('fingerprint'))[:16]}, "
+            f"not this store's {fingerprint[:16]}: it belongs to another store"
+        )
     n = record["num_scenes"]
     for name, file_record in record["files"].items():
         verify_file(path / name, file_record, checksum)
@@ -121,7 +128,8 @@ class SplitStore:
     def locate(self, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         index = np.asarray(index)
         if index.size and (index.min() < 0 or index.max() >= len(self)):
-            raise IndexError(f"scene index out of range 0 .. {len(self) - 1}")
+            bad = index[(index < 0) | (index >= len(self))][0]
+            raise IndexError(f"scene index {bad} is out of range 0 .. {len(self) - 1}")
         shard = np.searchsorted(self.offsets, index, side="right") - 1
         return shard, index - self.offsets[shard]
 
@@ -156,7 +164,11 @@ class SplitStore:
 
 
 def open_split(
-    path: Path, split: str, specs: dict[str, tuple[tuple[int, ...], np.dtype]], checksum: bool
+    path: Path,
+    split: str,
+    specs: dict[str, tuple[tuple[int, ...], np.dtype]],
+    fingerprint: str,
+    checksum: bool,
 ) -> SplitStore:
     split_dir = path / split
     sharding = read_json(split_dir / "sharding.json", f"split {split!r} of the store")
@@ -168,4 +180,4 @@ def open_split(
             f"{split_dir}: {len(unfinished)} of {count} shards are not finished ({unfinished[:4]} ...); "
             f"run the labeling for them (python label.py split={split} shard=i/{count})"
         )
-    return SplitStore([open_shard(split_dir / n, specs, checksum) for n in names])
+    return SplitStore([open_shard(split_dir / n, specs, fingerprint, checksum) for n in names])

@@ -7,10 +7,13 @@ timestamp so that equal content gives equal bytes (a resumed labeling run is com
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import json
 import os
 import zipfile
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 
 import numpy as np
@@ -28,36 +31,61 @@ def sha256_of(path: Path) -> str:
     return digest.hexdigest()
 
 
-def _replace_atomically(tmp: Path, path: Path) -> None:
-    with open(tmp, "rb+") as f:
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
+@contextlib.contextmanager
+def exclusive(lock_path: Path) -> Iterator[None]:
+    """Hold an exclusive advisory lock on `lock_path` (created if needed): concurrent shard jobs of one store
+    serialise the few steps that create or publish shared files. flock works across processes of one
+    machine and, on Linux, across NFS clients (as fcntl byte-range locks)."""
+    lock_path.parent.mkdir(parents=True, exist_ok=True)
+    with open(lock_path, "a") as handle:
+        fcntl.flock(handle, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(handle, fcntl.LOCK_UN)
+
+
+def write_atomically(path: Path, write: Callable[[object], None]) -> None:
+    """`write(file)` into a temporary sibling, flush it to disk, then rename it to `path`; on any error the
+    temporary is removed, so `path` is either absent, the old file, or the complete new one."""
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    try:
+        with open(tmp, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def write_npy(path: Path, array: np.ndarray) -> None:
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    with open(tmp, "wb") as f:
-        np.save(f, np.ascontiguousarray(array), allow_pickle=False)
-    _replace_atomically(tmp, path)
+    write_atomically(path, lambda f: np.save(f, np.ascontiguousarray(array), allow_pickle=False))
 
 
-def write_npz(path: Path, arrays: dict[str, np.ndarray], compress: bool = False) -> None:
-    """An .npz (readable by np.load) with fixed member timestamps, atomically."""
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
+def write_npz(
+    path: Path, arrays: dict[str, np.ndarray] | Iterable[tuple[str, np.ndarray]], compress: bool = False
+) -> None:
+    """An .npz (readable by np.load) with fixed member timestamps, atomically; `arrays` may be a stream of
+    (name, array) pairs so that a large archive is never held in memory whole."""
+    items = arrays.items() if isinstance(arrays, dict) else arrays
     compression = zipfile.ZIP_DEFLATED if compress else zipfile.ZIP_STORED
-    with zipfile.ZipFile(tmp, "w", compression=compression, allowZip64=True) as archive:
-        for name, array in arrays.items():
-            info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
-            info.compress_type = compression
-            with archive.open(info, "w", force_zip64=True) as member:
-                np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
-    _replace_atomically(tmp, path)
+
+    def write(f):
+        with zipfile.ZipFile(f, "w", compression=compression, allowZip64=True) as archive:
+            for name, array in items:
+                info = zipfile.ZipInfo(name + ".npy", date_time=(1980, 1, 1, 0, 0, 0))
+                info.compress_type = compression
+                with archive.open(info, "w", force_zip64=True) as member:
+                    np.lib.format.write_array(member, np.asanyarray(array), allow_pickle=False)
+
+    write_atomically(path, write)
 
 
 def write_json(path: Path, content: dict) -> None:
-    tmp = path.with_name(path.name + f".tmp{os.getpid()}")
-    tmp.write_text(json.dumps(content, indent=2, sort_keys=True) + "\n")
-    _replace_atomically(tmp, path)
+    text = json.dumps(content, indent=2, sort_keys=True) + "\n"
+    write_atomically(path, lambda f: f.write(text.encode()))
 
 
 def read_json(path: Path, what: str) -> dict:

@@ -14,18 +14,16 @@ frame at t0; `gtrs_view` gives the (V, 8, 3) poses at 0.5 s that planners output
    turns and lane changes from every speed are covered.
 3. k-means (k-means++ seeds, Lloyd steps) on the 0.5 s view with the heading scaled to metres; each entry
    is the mean of its members in the full 40-step space (`kmeans.py` says why it is not scipy's kmeans2).
+
+Saving and loading (vocabulary.npy + JSON sidecar): `vocabulary_file.py`; coverage of held-out human
+driving (min-ADE / min-FDE): `coverage.py`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
-import os
-import uuid
 from collections.abc import Callable
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -378,133 +376,3 @@ def gtrs_view(vocab: np.ndarray) -> np.ndarray:
     if vocab.ndim != 3 or vocab.shape[1:] != (NUM_POSES, 3):
         raise ValueError(f"a vocabulary has shape (V, {NUM_POSES}, 3); got {vocab.shape}")
     return vocab[:, VIEW]
-
-
-# ========================================================================================= persistence
-def sidecar_path(path: str | Path) -> Path:
-    """The JSON beside a vocabulary file: vocabulary.npy -> vocabulary.json."""
-    return Path(path).with_suffix(".json")
-
-
-def _array_sha256(vocab: np.ndarray) -> str:
-    return hashlib.sha256(np.ascontiguousarray(vocab).tobytes()).hexdigest()
-
-
-def _atomic_write(path: Path, write: Callable[[object], None]) -> None:
-    """Write through a temporary file in the same folder, then rename: readers never see half a file.
-    (Not mkstemp: its 0600 mode would outlive the rename; this one follows the umask like any file.)"""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "xb") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
-def save_vocabulary(
-    path: str | Path, vocab: np.ndarray, config_fingerprint: str, config: dict | None = None
-) -> None:
-    """vocab (V, 40, 3) -> `path` (.npy, float32) and its JSON sidecar (size, sha256 of the array bytes,
-    the fingerprint of the configs that built it and, optionally, those configs)."""
-    path = Path(path)
-    vocab = np.ascontiguousarray(vocab, dtype=np.float32)
-    gtrs_view(vocab)  # shape check
-    meta = {
-        "size": int(len(vocab)),
-        "shape": list(vocab.shape),
-        "dtype": "float32",
-        "sha256": _array_sha256(vocab),
-        "config_fingerprint": config_fingerprint,
-    }
-    if config is not None:
-        meta["config"] = config
-    _atomic_write(path, lambda f: np.save(f, vocab, allow_pickle=False))
-    _atomic_write(sidecar_path(path), lambda f: f.write((json.dumps(meta, indent=2) + "\n").encode()))
-
-
-def read_sidecar(path: str | Path) -> dict:
-    """The JSON sidecar of vocabulary file `path`; errors name the file."""
-    side = sidecar_path(path)
-    if not side.is_file():
-        raise FileNotFoundError(
-            f"vocabulary sidecar {side} is missing (written by save_vocabulary beside {path})"
-        )
-    try:
-        return json.loads(side.read_text())
-    except (OSError, ValueError) as e:
-        raise ValueError(f"vocabulary sidecar {side} is unreadable: {e}") from e
-
-
-def load_vocabulary(path: str | Path, expected_size: int | None = None) -> np.ndarray:
-    """The (V, 40, 3) float32 vocabulary at `path`, checked against its sidecar; every error names the file."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"vocabulary file {path} does not exist (build it with build_vocab.py)")
-    meta = read_sidecar(path)
-    try:
-        vocab = np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as e:
-        raise ValueError(f"vocabulary file {path} is unreadable (truncated or corrupted?): {e}") from e
-    if vocab.dtype != np.float32 or vocab.ndim != 3 or vocab.shape[1:] != (NUM_POSES, 3):
-        raise ValueError(
-            f"vocabulary file {path} holds {vocab.dtype} {vocab.shape}; expected float32 (V, {NUM_POSES}, 3)"
-        )
-    if _array_sha256(vocab) != meta.get("sha256"):
-        raise ValueError(
-            f"vocabulary file {path} does not match the sha256 in {sidecar_path(path)}: corrupted"
-        )
-    if expected_size is not None and len(vocab) != expected_size:
-        raise ValueError(
-            f"vocabulary file {path} has {len(vocab)} entries; expected {expected_size} (vocab.size)"
-        )
-    return vocab
-
-
-# ============================================================================================ coverage
-def _distances(vocab_xy: np.ndarray, held_xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """min-ADE (H,) and min-FDE (H,) of held-out (H, T, 2) to vocabulary (V, T, 2) trajectories."""
-    ade, fde = np.empty(len(held_xy)), np.empty(len(held_xy))
-    chunk = max(1, 2**24 // max(1, vocab_xy.shape[0] * vocab_xy.shape[1]))  # rows per ~16M distances
-    for start in range(0, len(held_xy), chunk):
-        h = held_xy[start : start + chunk]  # (h, T, 2)
-        d = np.linalg.norm(h[:, None] - vocab_xy[None], axis=-1)  # (h, V, T)
-        ade[start : start + chunk] = d.mean(axis=2).min(axis=1)
-        fde[start : start + chunk] = d[:, :, -1].min(axis=1)
-    return ade, fde
-
-
-def _summary(values: np.ndarray) -> dict[str, float]:
-    return {
-        "mean": float(values.mean()),
-        "median": float(np.median(values)),
-        "p90": float(np.percentile(values, 90)),
-        "within_1m": float((values <= 1.0).mean()),
-        "within_2m": float((values <= 2.0).mean()),
-    }
-
-
-def min_ade(vocab: np.ndarray, held_out: np.ndarray, view: bool = True) -> np.ndarray:
-    """(H,) distance in m (mean over poses, xy) of each held-out trajectory to its nearest vocabulary entry,
-    on the 8 poses at 0.5 s (view) or on all 40."""
-    steps = VIEW if view else slice(None)
-    return _distances(vocab[:, steps, :2].astype(np.float64), held_out[:, steps, :2].astype(np.float64))[0]
-
-
-def coverage(vocab: np.ndarray, held_out: np.ndarray) -> dict:
-    """How well vocab (V, 40, 3) covers held_out (H, 40, 3) human trajectories: min-ADE on the 8 poses at
-    0.5 s and on the 40 at 0.1 s, and min-FDE at 4 s (the last pose is in both, so one FDE serves both);
-    each as mean, median, p90 (m) and share within 1 m / 2 m."""
-    gtrs_view(vocab)
-    gtrs_view(held_out)
-    v, h = vocab.astype(np.float64), held_out.astype(np.float64)
-    ade_8, fde = _distances(v[:, VIEW, :2], h[:, VIEW, :2])
-    ade_40, _ = _distances(v[..., :2], h[..., :2])
-    return {
-        "num_held_out": len(held_out),
-        "vocab_size": len(vocab),
-        "min_ade_8": _summary(ade_8),
-        "min_ade_40": _summary(ade_40),
-        "min_fde": _summary(fde),
-    }
