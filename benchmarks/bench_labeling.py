@@ -56,7 +56,9 @@ def label_breakdown(job: LabelJob, vocab: np.ndarray, logs: int) -> dict[str, fl
             seconds, result = timed(score, scene, vocab, job.label_scorer)
             totals["vocabulary"] += seconds
             totals["human"] += timed(score, scene, scene.human_poses[None], job.label_scorer)[0]
-            totals["density"] += timed(score_density, result.pdm_score, job.data.density)[0]
+            totals["density"] += timed(
+                score_density, getattr(result, job.data.density.metric), job.data.density
+            )[0]
             totals["features"] += timed(build_features, scene, job.features)[0]
             totals["encode"] += timed(encode, result, True)[0]
             scenes_done += 1

@@ -49,7 +49,11 @@ def main() -> None:
     parser.add_argument("--seconds", type=float, default=5.0)
     parser.add_argument("--root", default=None, help="store root (default: a temporary folder)")
     args = parser.parse_args()
-    root = args.root or tempfile.mkdtemp(prefix="bench_loader_")
+    with tempfile.TemporaryDirectory(prefix="bench_loader_") as scratch:
+        run(args, args.root or scratch)
+
+
+def run(args: argparse.Namespace, root: str) -> None:
     data = DataConfig(root=root, train=SplitConfig(args.logs), verify_checksums=False)
     job = LabelJob(WorldConfig(), ScorerConfig(), FeatureConfig(), data)
     vocab_cfg = dataclasses.replace(VocabConfig(), size=args.vocab_size)

@@ -382,3 +382,34 @@ def test_data_stats_writes_its_report(store, tmp_path):
     assert summary["all"]["scenes"] == 12
     refused = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
     assert refused.returncode != 0 and "already holds results" in refused.stderr
+
+
+@pytest.mark.slow
+def test_joblib_multirun_over_shards_equals_one_process(tmp_path):
+    """The documented parallel labeling: a Hydra multirun over shards with the joblib launcher."""
+    common = [
+        "split=train",
+        "data.train.num_logs=4",
+        "data.val.num_logs=1",
+        "data.test.num_logs=1",
+        "num_workers=1",
+        *TINY_VOCAB_OVERRIDES,
+    ]
+    sharded, single = tmp_path / "sharded", tmp_path / "single"
+    subprocess.run(
+        [sys.executable, str(ROOT / "label.py"), "-m", *common, f"data.root={sharded}", "shard=0/2,1/2", "hydra/launcher=joblib",
+         "hydra.launcher.n_jobs=2", f"hydra.sweep.dir={tmp_path}/sweep"],
+        cwd=ROOT, check=True, capture_output=True, timeout=600,
+    )  # fmt: skip
+    subprocess.run(
+        [sys.executable, str(ROOT / "label.py"), *common, f"data.root={single}", f"hydra.run.dir={tmp_path}/run"],
+        cwd=ROOT, check=True, capture_output=True, timeout=600,
+    )  # fmt: skip
+    job, vocab_cfg = tiny_job(sharded, train_logs=4)
+    a, _ = open_store_split(job, vocab_cfg, "train")
+    b, _ = open_store_split(
+        dataclasses.replace(job, data=dataclasses.replace(job.data, root=str(single))), vocab_cfg, "train"
+    )
+    assert len(a.shards) == 2 and len(b.shards) == 1 and len(a) == len(b) == 16
+    for name in ("token", "vocab.pdm_score", "vocab.ttc_time", "vocab.nc", "bev_input", "human.epdms"):
+        np.testing.assert_array_equal(a.column(name), b.column(name), err_msg=name)
