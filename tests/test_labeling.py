@@ -413,3 +413,17 @@ def test_joblib_multirun_over_shards_equals_one_process(tmp_path):
     assert len(a.shards) == 2 and len(b.shards) == 1 and len(a) == len(b) == 16
     for name in ("token", "vocab.pdm_score", "vocab.ttc_time", "vocab.nc", "bev_input", "human.epdms"):
         np.testing.assert_array_equal(a.column(name), b.column(name), err_msg=name)
+
+
+def test_datamodule_labels_missing_splits_and_serves_batches(store):
+    from flowr2a.training.datamodule import DenseRewardDataModule
+
+    job, vocab_cfg, split, _ = store
+    module = DenseRewardDataModule(job, vocab_cfg, SamplerConfig(decoder_draws=4, selector_draws=4), batch_size=5)
+    module.prepare_data()  # train is labeled; val and test (1 log each) are labeled now
+    module.setup("fit")
+    assert [len(module.datasets[s]) for s in ("train", "val", "test")] == [len(split), 4, 4]
+    batch = next(iter(module.train_dataloader()))
+    assert batch["input/bev_input"].shape[0] == 5 and batch["decoder/index"].shape == (5, 4)
+    with pytest.raises(ValueError, match="batch_size=0"):
+        DenseRewardDataModule(job, vocab_cfg, SamplerConfig(), batch_size=0)

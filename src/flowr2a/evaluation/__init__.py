@@ -1,0 +1,1 @@
+"""NAVSIM-style evaluation of a planner's proposals and selection with our simulator."""

@@ -1,0 +1,91 @@
+"""Metrics of one planner output per scene, simulated by our scorer as NAVSIM's official evaluation does
+(EP normalised pairwise against the reference plan, the human filter on), and their means over scenes.
+
+Per scene the planner gives N proposals (in the order it generated them) and the selector's score of each.
+- `selected@k`: the selector's pick among the first k proposals (the paper's Table 3 columns 1, 4, all);
+  k = N is the planner's actual output (Tables 1 and 2).
+- `proposals`: mean and std over all N proposals (how on-distribution every sample is), and `oracle`: the
+  best of all N by the metric itself (an upper bound on selection).
+EC needs the previous frame's plan; the evaluation scores frames independently, so EC is undefined and EPDMS
+drops its term (denominator 14), as the scorer documents.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from flowr2a.sim.config import ScorerConfig
+from flowr2a.sim.result import ScoreResult
+from flowr2a.sim.scorer import score
+from flowr2a.world.scene import Scene
+
+# Columns of the paper's Table 1 (v1) and Table 2 (v2) for the selected trajectory.
+V1_COLUMNS = ("nc_v1", "dac", "ttc_v1", "c", "ep_v1", "pdms")
+V2_COLUMNS = ("nc", "dac", "ddc", "tlc", "ep", "ttc", "lk", "hc", "epdms")
+QUALITY_METRICS = ("pdms", "epdms", "ep", "ttc")  # Table 3: per proposal count, and mean / std over all
+
+
+@dataclass(frozen=True)
+class EvaluationConfig:
+    proposal_counts: tuple[int, ...] = (1, 4)  # selection among the first k proposals, besides all of them
+
+    def __post_init__(self):
+        if any(k < 1 for k in self.proposal_counts):
+            raise ValueError(f"evaluation.proposal_counts={list(self.proposal_counts)}: each must be >= 1")
+
+
+def scene_metrics(
+    scene: Scene,
+    proposals: np.ndarray,
+    selector_scores: np.ndarray,
+    cfg: EvaluationConfig,
+    scorer: ScorerConfig | None = None,
+) -> dict[str, float]:
+    """Flat metrics of one scene: `selected@<k>/<metric>`, `proposals/<metric>_mean|_std`, `oracle/<metric>`."""
+    proposals = np.asarray(proposals, dtype=np.float64)  # (N, 8 | 40, 3) ego frame
+    selector_scores = np.asarray(selector_scores, dtype=np.float64)  # (N,)
+    if proposals.ndim != 3 or len(proposals) != len(selector_scores) or len(proposals) == 0:
+        raise ValueError(
+            f"proposals {proposals.shape} and selector_scores {selector_scores.shape} must be (N, T, 3) and (N,)"
+        )
+    result = score(scene, proposals, scorer or ScorerConfig())
+    n = len(proposals)
+    out = {}
+    for k in sorted({min(k, n) for k in cfg.proposal_counts} | {n}):
+        pick = int(np.argmax(selector_scores[:k]))
+        label = "all" if k == n else str(k)
+        out.update({f"selected@{label}/{m}": value for m, value in _metrics_of(result, pick).items()})
+    for m in QUALITY_METRICS:
+        values = getattr(result, m)
+        out[f"proposals/{m}_mean"] = float(values.mean())
+        out[f"proposals/{m}_std"] = float(values.std())
+        out[f"oracle/{m}"] = float(values.max())
+    return out
+
+
+def _metrics_of(result: ScoreResult, index: int) -> dict[str, float]:
+    return {
+        m: float(getattr(result, m)[index]) for m in dict.fromkeys(V1_COLUMNS + V2_COLUMNS + QUALITY_METRICS)
+    }
+
+
+def trajectory_metrics(
+    scene: Scene, trajectory: np.ndarray, scorer: ScorerConfig | None = None
+) -> dict[str, float]:
+    """The Table 1 / 2 columns of a single trajectory (e.g. the imitation head's anchor)."""
+    result = score(scene, np.asarray(trajectory, dtype=np.float64)[None], scorer or ScorerConfig())
+    return _metrics_of(result, 0)
+
+
+def mean_over_scenes(records: list[dict[str, float]]) -> dict[str, float]:
+    """Mean of every metric over scenes; a metric missing from some scene is an error (never averaged
+    over a subset silently)."""
+    if not records:
+        raise ValueError("no scene records to average")
+    keys = set(records[0])
+    for i, record in enumerate(records):
+        if set(record) != keys:
+            raise ValueError(f"scene record {i} has metrics {sorted(set(record) ^ keys)} that others lack")
+    return {k: float(np.mean([r[k] for r in records])) for k in sorted(keys)}

@@ -1,0 +1,1 @@
+"""Lightning glue: the data module, the FlowR2A LightningModule, callbacks."""
