@@ -1,0 +1,141 @@
+"""Reward-guided, anchored Euler sampling of proposals (paper Sec. "Inference", method notes §1.6 and §7).
+
+Each of the N proposals of a scene starts from a noisy anchor at its own t_init,
+z_init = t_init * anchor + (1 - t_init) * eps, and is integrated to t = 1 under classifier-free guidance
+v = v_null + w (v_high - v_null).
+
+One decoder call per Euler step. `decoder_fn(z, t, with_null)` takes z (B, M, 8, 4) and t (B, M); with
+with_null=True it gets M = 2N: slots [0, N) are the proposals under r_high and slots [N, 2N) the same states
+under the null condition, so both guidance branches and all proposals are one batched forward. The caller
+binds the conditions and the scene tokens into decoder_fn (see `guided_decoder_fn`); the sampler only knows
+states and times. Keeping the conditions out of `sample` keeps it a pure ODE solver that tests can drive with
+a fake decoder, and since the decoder shares the scene's tokens across its proposal axis, doubling that axis
+costs no copies of the scene. With cfg_scale = 1 the null branch is skipped (with_null=False, M = N).
+
+Time grid. All proposals share the grid t_k = k / K, k = 0..K. A proposal with t_init takes
+n = ceil(K (1 - t_init)) steps, on grid intervals K - n .. K - 1. Its first step is partial: it starts at
+t_init itself (the decoder sees the time whose noise level z_init actually has, not the grid point below it)
+and ends on the next grid point t_{K-n+1}, so it covers t_{K-n+1} - t_init <= 1 / K. Until then the proposal is
+frozen: it is still in the batch (so the forward stays one call) but its state is not updated. A step in
+which no proposal is active is skipped without a forward. t_init = 1 gives n = 0: the anchor, exactly.
+t_init within 1e-4 / K of a grid point counts as on it, so float rounding of, e.g., 0.7 does not add a
+step of length ~1e-8.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+
+from flowr2a.flow.path import velocity_from_x
+
+# decoder_fn(z (B, M, 8, 4), t (B, M), with_null) -> x_pred (B, M, 8, 4); M = 2N if with_null else N.
+DecoderFn = Callable[[Tensor, Tensor, bool], Tensor]
+
+GRID_TOLERANCE = 1e-4  # in steps: how close to a grid point t_init must be to count as on it
+
+
+@dataclass(frozen=True)
+class SamplingConfig:
+    num_steps: int = 20  # K: Euler steps over the whole of [0, 1]
+    cfg_scale: float = 5.0  # w in v_null + w (v_high - v_null); 1 = conditional only
+    num_proposals: int = 60  # N per scene
+    s_min: float = 0.9  # target PDM score in r_high ~ U(s_min, s_max)
+    s_max: float = 1.0
+    t_min: float = 0.5  # t_init ~ U(t_min, t_max); 0 = pure noise, 1 = the anchor itself
+    t_max: float = 0.9
+
+    def __post_init__(self):
+        if self.num_steps < 1:
+            raise ValueError(f"sampling.num_steps={self.num_steps} must be >= 1")
+        if self.num_proposals < 1:
+            raise ValueError(f"sampling.num_proposals={self.num_proposals} must be >= 1")
+        if not 0.0 <= self.t_min <= self.t_max <= 1.0:
+            raise ValueError(
+                f"sampling.t_min={self.t_min}, sampling.t_max={self.t_max}: need 0 <= t_min <= t_max <= 1"
+            )
+        if not 0.0 <= self.s_min <= self.s_max <= 1.0:
+            raise ValueError(
+                f"sampling.s_min={self.s_min}, sampling.s_max={self.s_max}: need 0 <= s_min <= s_max <= 1"
+            )
+
+    def draw_controls(
+        self, batch_size: int, generator: torch.Generator | None = None
+    ) -> tuple[Tensor, Tensor]:
+        """Per-proposal target PDM score and t_init, each (B, N), uniform in their ranges."""
+        shape = (batch_size, self.num_proposals)
+        u_score, u_time = torch.rand((2, *shape), generator=generator)
+        target_score = self.s_min + (self.s_max - self.s_min) * u_score
+        t_init = self.t_min + (self.t_max - self.t_min) * u_time
+        return target_score, t_init
+
+
+def num_euler_steps(t_init: Tensor, num_steps: int) -> Tensor:
+    """ceil(K (1 - t_init)) per proposal, (B, N) long, with the grid tolerance."""
+    steps = torch.ceil(num_steps * (1 - t_init.double()) - GRID_TOLERANCE)
+    return steps.clamp(0, num_steps).long()
+
+
+def guided_decoder_fn(
+    decoder: Callable[..., Tensor], cond_high: Tensor, cond_null: Tensor, context: Tensor, agents: Tensor
+) -> DecoderFn:
+    """Bind a FlowDecoder's conditions and scene tokens: cond_high, cond_null (B, N, C); scene (B, T | A, D).
+
+    The doubled proposal axis [r_high slots, null slots] shares the scene tokens like any other proposals.
+    """
+    cond_both = torch.cat([cond_high, cond_null], dim=1)  # (B, 2N, C)
+
+    def decoder_fn(z: Tensor, t: Tensor, with_null: bool) -> Tensor:
+        return decoder(z, t, cond_both if with_null else cond_high, context, agents)
+
+    return decoder_fn
+
+
+def sample(
+    decoder_fn: DecoderFn,
+    anchor: Tensor,
+    t_init: Tensor,
+    num_steps: int,
+    cfg_scale: float,
+    generator: torch.Generator | None = None,
+) -> Tensor:
+    """anchor (B, 8, 4) normalised, t_init (B, N) -> proposals (B, N, 8, 4) normalised."""
+    if num_steps < 1:
+        raise ValueError(f"num_steps={num_steps} must be >= 1")
+    B, N = t_init.shape
+    t_init = t_init.to(anchor.dtype)
+    with_null = cfg_scale != 1.0
+
+    # 1. Anchored start: the forward process applied to the anchor at each proposal's own t_init.
+    eps = torch.randn((B, N, *anchor.shape[1:]), generator=generator, dtype=anchor.dtype).to(anchor.device)
+    t4 = t_init[..., None, None]  # (B, N, 1, 1)
+    z = t4 * anchor[:, None] + (1 - t4) * eps  # (B, N, 8, 4)
+
+    # 2. Euler steps on the shared grid; proposal p is active on steps k >= K - n_p.
+    first_step = num_steps - num_euler_steps(t_init, num_steps).to(anchor.device)  # (B, N)
+    for k in range(math.floor(first_step.min().item()), num_steps):
+        active = first_step <= k  # (B, N)
+        # The first step of a proposal starts at its t_init; later ones at the grid point.
+        t = torch.where(first_step == k, t_init, torch.full_like(t_init, k / num_steps))  # (B, N)
+        t_next = (k + 1) / num_steps
+
+        # 3. One forward for both branches: [r_high states, null states] along the proposal axis.
+        if with_null:
+            x_both = decoder_fn(torch.cat([z, z], dim=1), torch.cat([t, t], dim=1), True)  # (B, 2N, 8, 4)
+            x_high, x_null = x_both[:, :N], x_both[:, N:]
+        else:
+            x_high = decoder_fn(z, t, False)  # (B, N, 8, 4)
+
+        # 4. Guided velocity, exact conversion (no clip at inference). Written as v_high + (w - 1)(v_high -
+        # v_null), which is the paper's v_null + w (v_high - v_null) but equals v_high bit for bit at w = 1.
+        # Frozen proposals are evaluated at the grid time (< 1, so finite) and their update is discarded.
+        v = velocity_from_x(x_high, z, t)
+        if with_null:
+            v = v + (cfg_scale - 1.0) * (v - velocity_from_x(x_null, z, t))
+        dt = (t_next - t)[..., None, None]  # (B, N, 1, 1)
+        z = torch.where(active[..., None, None], z + dt * v, z)
+    return z

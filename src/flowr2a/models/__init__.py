@@ -1,0 +1,1 @@
+"""Planner networks: reward encoder, perception, flow decoder, mode selector."""
