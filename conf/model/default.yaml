@@ -1,0 +1,74 @@
+# The embedded default: small enough to train on a CPU in minutes.
+# Sizes that must agree between parts (decoder d_cond / d_context, selector d_context / d_bev / BEV extent,
+# perception input shapes) are derived from the reward encoder, the perception and conf/features.
+perception:
+  bev_classes: 7
+  num_poses: 8
+  stage_channels:
+  - 16
+  - 32
+  - 64
+  - 64
+  stage_strides:
+  - 1
+  - 2
+  - 2
+  - 2
+  norm_groups: 8
+  bev_channels: 32
+  token_grid:
+  - 8
+  - 8
+  d_model: 64
+  num_layers: 2
+  num_heads: 4
+  ffn_dim: 256
+  dropout: 0.0
+  command_embedding: false
+reward_encoder:
+  embed_dim: 32
+  cond_dim: 64
+  continuous_hidden: 64
+  array_hidden: 64
+  fusion_hidden: 128
+  null_init_std: 0.02
+  keep_all: 0.5
+  drop_all: 0.1
+  drop_each: 0.4
+  drop_each_p: 0.5
+decoder:
+  d_model: 64
+  num_blocks: 2
+  num_heads: 4
+  ffn_mult: 4
+  agent_dropout: 0.1
+  d_time: 64
+  num_waypoints: 8
+  pose_dim: 4
+  pose_frequencies: 16
+  pose_scale: 6.283185307179586
+  time_scale: 1000.0
+selector:
+  d_model: 64
+  layers: 2
+  heads: 4
+  ffn_mult: 4
+  dropout: 0.0
+  num_waypoints: 8
+  coord_clamp: 32.0
+  num_frequencies: 8
+  head_hidden_blocks: 2
+  stage2_heads: false
+  ttc_time_steps: 40
+  score_weights:
+    ep: 1.0
+    ttc: 1.0
+    hc: 1.0
+codec:
+  x_offset: 1.2
+  x_span: 56.9
+  y_offset: 20.0
+  y_span: 46.0
+  range: 2.0
+flow_min_denominator: 0.05
+ttc_time_cap: 1.5

@@ -1,0 +1,8 @@
+# Inference: Euler steps K, CFG scale w, N proposals, r_high PDM target ~ U[s_min, s_max], t_init ~ U[t_min, t_max].
+num_steps: 20
+cfg_scale: 5.0
+num_proposals: 60
+s_min: 0.9
+s_max: 1.0
+t_min: 0.5
+t_max: 0.9

@@ -1,0 +1,141 @@
+"""FlowR2A: p(action | reward) with a perception encoder, a reward encoder, an x-prediction flow decoder and a
+mode selector (paper §3). This module wires the parts; each lives in its own file.
+
+Training (stage 1), per scene: inverse-density draws of (a, r) pairs from the vocabulary supervise the
+decoder through the flow loss, a second draw supervises the selector, and the perception heads have their
+auxiliary losses. Inference: N proposals from the imitation anchor under classifier-free reward guidance
+toward r_high, then the selector picks one.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+import torch
+from torch import Tensor, nn
+
+from flowr2a.config_utils import from_dict
+from flowr2a.data.features import FeatureConfig
+from flowr2a.flow.path import flow_loss, interpolate
+from flowr2a.flow.sampler import SamplingConfig, guided_decoder_fn, sample
+from flowr2a.flow.trajectory_codec import TrajectoryCodec
+from flowr2a.models.flow_decoder import FlowDecoder, FlowDecoderConfig
+from flowr2a.models.perception import PerceptionConfig, PerceptionEncoder, SceneFeatures
+from flowr2a.models.reward_encoder import RewardEncoder, RewardEncoderConfig, RewardVariant
+from flowr2a.models.selector import ModeSelector, SelectorConfig, final_score
+
+# r_high (paper, "Reward Subset for Classifier-Free Guidance"): what the conditional branch asks for; every
+# other reward of the variant is null.
+GUIDED_REWARDS = ("nc", "hc", "pdm_score", "ttc_time", "ego_area")
+
+
+@dataclass(frozen=True)
+class FlowR2AConfig:
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+    reward_encoder: RewardEncoderConfig = field(default_factory=RewardEncoderConfig)
+    decoder: FlowDecoderConfig = field(default_factory=FlowDecoderConfig)
+    selector: SelectorConfig = field(default_factory=SelectorConfig)
+    codec: TrajectoryCodec = field(default_factory=TrajectoryCodec)
+    flow_min_denominator: float = 0.05  # the 1 - t clip of the velocity conversion, in the loss only
+    ttc_time_cap: float = 1.5  # s: r_high's ttc_time ("no collision within the horizon")
+
+    @classmethod
+    def from_dict(cls, data: dict | None, features: FeatureConfig) -> FlowR2AConfig:
+        """Strictly from a Hydra node; the sizes that must agree between parts are derived, not repeated."""
+        cfg = from_dict(cls, data or {}, "model")
+        perception = PerceptionConfig.from_features(
+            features, **{f.name: getattr(cfg.perception, f.name) for f in dataclasses.fields(cfg.perception)
+                         if f.name not in _FEATURE_DERIVED}
+        )  # fmt: skip
+        grid = features.inputs.grid
+        d_bev = perception.d_model + perception.bev_channels
+        return dataclasses.replace(
+            cfg,
+            perception=perception,
+            decoder=dataclasses.replace(
+                cfg.decoder, d_cond=cfg.reward_encoder.cond_dim, d_context=perception.d_model
+            ),
+            selector=dataclasses.replace(
+                cfg.selector,
+                d_context=perception.d_model,
+                d_bev=d_bev,
+                x_range=grid.x_range,
+                y_range=grid.y_range,
+            ),
+        )
+
+
+# PerceptionConfig fields that come from the dataset's features (shapes, agent count and range).
+_FEATURE_DERIVED = (
+    "in_channels", "input_shape", "ego_status_dim", "bev_shape", "num_agents", "agent_x_range", "agent_y_range",
+)  # fmt: skip
+
+
+class FlowR2A(nn.Module):
+    def __init__(self, cfg: FlowR2AConfig, variant: RewardVariant):
+        super().__init__()
+        self.cfg, self.variant = cfg, variant
+        self.perception = PerceptionEncoder(cfg.perception)
+        self.reward_encoder = RewardEncoder(variant, cfg.reward_encoder)
+        self.decoder = FlowDecoder(cfg.decoder)
+        self.selector = ModeSelector(cfg.selector)
+
+    def encode_scene(self, batch: dict[str, Tensor]) -> SceneFeatures:
+        return self.perception(batch["input/bev_input"], batch["input/ego_status"], batch["input/command"])
+
+    # ------------------------------------------------------------------------------------ training
+    def decoder_loss(self, features: SceneFeatures, batch: dict[str, Tensor], sigma: float) -> Tensor:
+        """The flow loss of the decoder's (a, r) draw: x-prediction from z_t = t x + (1 - t) eps."""
+        x = self.cfg.codec.encode(batch["decoder/trajectory"])  # (B, n, 8, 4)
+        rewards = {name: batch[f"decoder/{name}"] for name in self.reward_encoder.names}
+        # 1. Label smoothing on the continuous rewards (training only), then the CFG dropout modes.
+        rewards = self.reward_encoder.add_noise(rewards, sigma)
+        drop = self.reward_encoder.sample_drop_mask(x.shape[:2], device=x.device)  # (B, n, R)
+        cond = self.reward_encoder(rewards, drop)  # (B, n, C)
+        # 2. A point of the probability path and the decoder's clean-trajectory estimate.
+        t = torch.rand(x.shape[:2], device=x.device)  # (B, n)
+        eps = torch.randn_like(x)
+        x_pred = self.decoder(interpolate(x, eps, t), t, cond, features.context, features.agents)
+        return flow_loss(x_pred, x, eps, t, self.cfg.flow_min_denominator)
+
+    def score_trajectories(self, features: SceneFeatures, trajectories: Tensor) -> dict[str, Tensor]:
+        """Selector predictions for (B, P, 8, 3) ego-frame trajectories."""
+        return self.selector(trajectories, features.context, features.agents, features.bev_features)
+
+    # ----------------------------------------------------------------------------------- inference
+    def guided_rewards(self, target_score: Tensor) -> tuple[dict[str, Tensor], Tensor]:
+        """r_high for (B, N) proposals and the null mask that keeps only GUIDED_REWARDS."""
+        shape = target_score.shape
+        values = {}
+        for spec in self.variant.specs:
+            full = (*shape, *spec.shape)
+            if spec.name == "pdm_score":
+                values[spec.name] = target_score
+            elif spec.name in ("nc", "hc"):
+                values[spec.name] = torch.ones(full, device=target_score.device)
+            elif spec.name == "ttc_time":
+                values[spec.name] = torch.full(full, self.cfg.ttc_time_cap, device=target_score.device)
+            else:  # ego_area all clear (zeros); the rest is nulled, any valid value serves
+                values[spec.name] = torch.zeros(full, device=target_score.device)
+        keep = [name for name in self.reward_encoder.names if name in GUIDED_REWARDS]
+        return values, self.reward_encoder.null_mask_for(keep, shape).to(target_score.device)
+
+    @torch.no_grad()
+    def propose(
+        self, features: SceneFeatures, sampling: SamplingConfig, generator: torch.Generator | None = None
+    ) -> tuple[Tensor, Tensor]:
+        """N proposals (B, N, 8, 3) from the anchor under reward guidance, and their selector scores (B, N)."""
+        batch_size = features.anchor.shape[0]
+        target_score, t_init = sampling.draw_controls(batch_size, generator)  # (B, N) each
+        rewards, keep_mask = self.guided_rewards(target_score.to(features.anchor.device))
+        cond_high = self.reward_encoder(rewards, keep_mask)  # (B, N, C)
+        cond_null = self.reward_encoder(rewards, torch.ones_like(keep_mask))
+        decoder_fn = guided_decoder_fn(self.decoder, cond_high, cond_null, features.context, features.agents)
+        anchor = self.cfg.codec.encode(features.anchor)  # (B, 8, 4)
+        z = sample(
+            decoder_fn, anchor, t_init.to(anchor.device), sampling.num_steps, sampling.cfg_scale, generator
+        )
+        proposals = self.cfg.codec.decode(z)  # (B, N, 8, 3)
+        scores = final_score(self.score_trajectories(features, proposals), self.cfg.selector.score_weights)
+        return proposals, scores
