@@ -121,3 +121,26 @@ def test_evaluate_reuses_the_checkpoint_with_other_inference_knobs(trained):
     wrong = subprocess.run([*base, "reward=score_only", f"hydra.run.dir={root / 'wrong'}"],
                            cwd=ROOT, capture_output=True, text=True, timeout=600)  # fmt: skip
     assert wrong.returncode != 0 and "was trained with reward=" in wrong.stderr
+
+
+def test_reward_noise_only_in_training(trained, monkeypatch):
+    from flowr2a.data.pipeline import open_store_split
+
+    root, _ = trained
+    cfg = composed(f"data.root={root / 'data'}", *TINY)
+    job, module, data, _, _ = train.build(cfg)
+    split, vocab = open_store_split(job, data.vocab_cfg, "train")
+    from flowr2a.data.dataset import DenseRewardDataset
+
+    batch = next(iter(DenseRewardDataset(split, vocab, data.sampler).loader(batch_size=2, shuffle=False)))
+    seen = []
+    encoder = module.model.reward_encoder
+    real = encoder.add_noise
+    monkeypatch.setattr(
+        encoder, "add_noise", lambda rewards, sigma: seen.append(sigma) or real(rewards, sigma)
+    )
+    module.train()
+    module.stage1_losses(batch)
+    module.eval()
+    module.stage1_losses(batch)
+    assert seen == [0.05, 0.0]
