@@ -16,6 +16,7 @@ from hydra.core.hydra_config import HydraConfig
 from lightning.pytorch.callbacks import ModelCheckpoint
 from omegaconf import DictConfig, OmegaConf
 
+from flowr2a.config_utils import from_dict
 from flowr2a.data.config import SamplerConfig
 from flowr2a.data.pipeline import available_cores, job_from_config
 from flowr2a.evaluation.evaluate import evaluate_planner, results_table
@@ -33,7 +34,7 @@ def build(cfg: DictConfig):
     """Every config checked and every object built before any data is labeled or any step is taken."""
     job, vocab = job_from_config(cfg)
     sampler = SamplerConfig.from_dict(plain(cfg, "sampler"))
-    sampling = SamplingConfig(**plain(cfg, "sampling"))
+    sampling = from_dict(SamplingConfig, plain(cfg, "sampling"), "sampling")
     evaluation = EvaluationConfig(proposal_counts=tuple(cfg.evaluation.proposal_counts))
     module = FlowR2AModule(
         model=plain(cfg, "model"),

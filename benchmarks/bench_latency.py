@@ -52,7 +52,7 @@ def breakdown(model: FlowR2A, batch, sampling: SamplingConfig) -> dict[str, floa
     seconds, features = timed(lambda: model.encode_scene(batch))
     out = {"perception": seconds}
     target, t_init = sampling.draw_controls(1)
-    rewards, keep = model.guided_rewards(target)
+    rewards, keep = model.guided_rewards(target, sampling.guided_rewards)
     seconds, conds = timed(
         lambda: (model.reward_encoder(rewards, keep), model.reward_encoder(rewards, torch.ones_like(keep)))
     )

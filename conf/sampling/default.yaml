@@ -6,3 +6,4 @@ s_min: 0.9
 s_max: 1.0
 t_min: 0.5
 t_max: 0.9
+guided_rewards: [nc, hc, pdm_score, ttc_time, ego_area]  # r_high's rewards; the variant's others are null

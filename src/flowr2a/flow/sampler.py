@@ -48,6 +48,9 @@ class SamplingConfig:
     s_max: float = 1.0
     t_min: float = 0.5  # t_init ~ U(t_min, t_max); 0 = pure noise, 1 = the anchor itself
     t_max: float = 0.9
+    # r_high (paper, "Reward Subset for Classifier-Free Guidance"): the rewards the conditional branch asks
+    # for; every other reward of the variant is null. Names the variant lacks are skipped.
+    guided_rewards: tuple[str, ...] = ("nc", "hc", "pdm_score", "ttc_time", "ego_area")
 
     def __post_init__(self):
         if self.num_steps < 1:

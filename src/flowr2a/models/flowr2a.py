@@ -25,10 +25,6 @@ from flowr2a.models.perception import PerceptionConfig, PerceptionEncoder, Scene
 from flowr2a.models.reward_encoder import RewardEncoder, RewardEncoderConfig, RewardVariant
 from flowr2a.models.selector import ModeSelector, SelectorConfig, final_score
 
-# r_high (paper, "Reward Subset for Classifier-Free Guidance"): what the conditional branch asks for; every
-# other reward of the variant is null.
-GUIDED_REWARDS = ("nc", "hc", "pdm_score", "ttc_time", "ego_area")
-
 
 @dataclass(frozen=True)
 class FlowR2AConfig:
@@ -104,8 +100,10 @@ class FlowR2A(nn.Module):
         return self.selector(trajectories, features.context, features.agents, features.bev_features)
 
     # ----------------------------------------------------------------------------------- inference
-    def guided_rewards(self, target_score: Tensor) -> tuple[dict[str, Tensor], Tensor]:
-        """r_high for (B, N) proposals and the null mask that keeps only GUIDED_REWARDS."""
+    def guided_rewards(
+        self, target_score: Tensor, guided: tuple[str, ...]
+    ) -> tuple[dict[str, Tensor], Tensor]:
+        """r_high for (B, N) proposals and the null mask that keeps only the `guided` rewards."""
         shape = target_score.shape
         values = {}
         for spec in self.variant.specs:
@@ -118,7 +116,7 @@ class FlowR2A(nn.Module):
                 values[spec.name] = torch.full(full, self.cfg.ttc_time_cap, device=target_score.device)
             else:  # ego_area all clear (zeros); the rest is nulled, any valid value serves
                 values[spec.name] = torch.zeros(full, device=target_score.device)
-        keep = [name for name in self.reward_encoder.names if name in GUIDED_REWARDS]
+        keep = [name for name in self.reward_encoder.names if name in guided]
         return values, self.reward_encoder.null_mask_for(keep, shape).to(target_score.device)
 
     @torch.no_grad()
@@ -128,7 +126,9 @@ class FlowR2A(nn.Module):
         """N proposals (B, N, 8, 3) from the anchor under reward guidance, and their selector scores (B, N)."""
         batch_size = features.anchor.shape[0]
         target_score, t_init = sampling.draw_controls(batch_size, generator)  # (B, N) each
-        rewards, keep_mask = self.guided_rewards(target_score.to(features.anchor.device))
+        rewards, keep_mask = self.guided_rewards(
+            target_score.to(features.anchor.device), sampling.guided_rewards
+        )
         cond_high = self.reward_encoder(rewards, keep_mask)  # (B, N, C)
         cond_null = self.reward_encoder(rewards, torch.ones_like(keep_mask))
         decoder_fn = guided_decoder_fn(self.decoder, cond_high, cond_null, features.context, features.agents)
