@@ -14,18 +14,18 @@ from omegaconf import DictConfig, OmegaConf
 
 from flowr2a.evaluation.evaluate import evaluate_planner, results_table
 from flowr2a.training.flowr2a_module import FlowR2AModule
-from train import build, plain
+from train import build_data, plain
 
 
 def load_checkpoint(cfg: DictConfig) -> FlowR2AModule:
-    """The checkpoint's module, refused if it was trained with another reward variant or features."""
+    """The checkpoint's module, refused if it was trained with another reward variant, features or vocabulary."""
     if not cfg.checkpoint:
         raise ValueError("checkpoint=<path to a .ckpt> is required")
     path = Path(hydra.utils.to_absolute_path(cfg.checkpoint))
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
     module = FlowR2AModule.load_from_checkpoint(path, map_location="cpu")
-    for key in ("reward", "features"):
+    for key in ("reward", "features", "vocab"):
         trained, given = module.hparams[key], plain(cfg, key)
         if trained != given:
             raise ValueError(
@@ -41,14 +41,15 @@ def _short(node: dict) -> str:
 
 @hydra.main(version_base=None, config_path="conf", config_name="evaluate")
 def main(cfg: DictConfig) -> float:
-    job, _, data, sampling, evaluation = build(cfg)
+    job, data, sampling, evaluation = build_data(cfg)
     module = load_checkpoint(cfg)
     data.prepare_data()
     data.setup("test")
     metrics = evaluate_planner(
         module.model, data.datasets[cfg.evaluation.split], sampling, evaluation, job.sim,
-        int(cfg.evaluation.batch_size), int(cfg.seed),
+        int(cfg.evaluation.batch_size), int(cfg.seed), data.scene_pool,
     )  # fmt: skip
+    data.scene_pool.close()
     print(results_table(metrics))
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     record = {"config": OmegaConf.to_container(cfg, resolve=True), "metrics": metrics}

@@ -12,24 +12,26 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import statistics
-import time
+from pathlib import Path
 
 import torch
-import yaml
+from hydra import compose, initialize_config_dir
+from omegaconf import OmegaConf
 
 from flowr2a.data.features import FeatureConfig
-from flowr2a.flow.sampler import SamplingConfig, guided_decoder_fn, sample
+from flowr2a.evaluation.latency import latency_breakdown
+from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.flowr2a import FlowR2A, FlowR2AConfig
 from flowr2a.models.reward_encoder import RewardVariant
-from flowr2a.models.selector import final_score
 
 
 def default_model() -> FlowR2A:
-    with open("conf/model/default.yaml") as f:
-        model_node = yaml.safe_load(f)
-    with open("conf/reward/per_timestep.yaml") as f:
-        variant = RewardVariant.from_dict(yaml.safe_load(f))
-    return FlowR2A(FlowR2AConfig.from_dict(model_node, FeatureConfig()), variant)
+    """The untrained model of train.py's composed default config (model/default, reward/per_timestep)."""
+    with initialize_config_dir(str(Path(__file__).resolve().parents[1] / "conf"), version_base=None):
+        cfg = compose("config")
+    node = lambda key: OmegaConf.to_container(cfg[key], resolve=True)
+    variant = RewardVariant.from_dict(node("reward"))
+    return FlowR2A(FlowR2AConfig.from_dict(node("model"), FeatureConfig.from_dict(node("features"))), variant)
 
 
 def one_scene_inputs() -> dict[str, torch.Tensor]:
@@ -39,35 +41,6 @@ def one_scene_inputs() -> dict[str, torch.Tensor]:
         "input/ego_status": torch.randn(1, 44, generator=generator),
         "input/command": torch.ones(1, dtype=torch.long),
     }
-
-
-def timed(fn):
-    start = time.perf_counter()
-    out = fn()
-    return time.perf_counter() - start, out
-
-
-@torch.no_grad()
-def breakdown(model: FlowR2A, batch, sampling: SamplingConfig) -> dict[str, float]:
-    seconds, features = timed(lambda: model.encode_scene(batch))
-    out = {"perception": seconds}
-    target, t_init = sampling.draw_controls(1)
-    rewards, keep = model.guided_rewards(target, sampling.guided_rewards)
-    seconds, conds = timed(
-        lambda: (model.reward_encoder(rewards, keep), model.reward_encoder(rewards, torch.ones_like(keep)))
-    )
-    out["reward encoder"] = seconds
-    decoder_fn = guided_decoder_fn(model.decoder, conds[0], conds[1], features.context, features.agents)
-    anchor = model.cfg.codec.encode(features.anchor)
-    seconds, z = timed(lambda: sample(decoder_fn, anchor, t_init, sampling.num_steps, sampling.cfg_scale))
-    out["denoising"] = seconds
-    proposals = model.cfg.codec.decode(z)
-    seconds, _ = timed(
-        lambda: final_score(model.score_trajectories(features, proposals), model.cfg.selector.score_weights)
-    )
-    out["selector"] = seconds
-    out["total"] = sum(out.values())
-    return out
 
 
 def main() -> None:
@@ -97,12 +70,12 @@ def main() -> None:
         for k in (10, 20):
             for t_min in (0.5, 0.75):
                 sampling = dataclasses.replace(base, num_proposals=n, num_steps=k, t_min=t_min)
-                breakdown(model, batch, sampling)  # warm-up
-                runs = [breakdown(model, batch, sampling) for _ in range(args.repeats)]
+                latency_breakdown(model, batch, sampling)  # warm-up
+                runs = [latency_breakdown(model, batch, sampling) for _ in range(args.repeats)]
                 ms = {key: 1000 * statistics.median(r[key] for r in runs) for key in runs[0]}
                 denoise[n, k, t_min] = ms["denoising"]
                 print(
-                    f"{n:>3} {k:>3} {t_min:>5} | {ms['perception']:>10.1f} {ms['reward encoder']:>11.1f} "
+                    f"{n:>3} {k:>3} {t_min:>5} | {ms['perception']:>10.1f} {ms['reward_encoder']:>11.1f} "
                     f"{ms['denoising']:>10.1f} {ms['selector']:>9.1f} {ms['total']:>6.1f}"
                 )
     for k in (10, 20):

@@ -2,7 +2,7 @@
 for the decoder and the selector, decoded labels) for a batch size, in-process and with worker processes.
 
 It labels a small store in a temporary folder first (or reuses `--root`). The target is 10x the batches/s
-that a training step consumes; the model issue adds that step's timing to this benchmark.
+that a training step consumes; `bench_training.py` prints the two side by side.
 
     python benchmarks/bench_loader.py [--batch-size 32] [--logs 8] [--vocab-size 1024] [--workers 0 2]
 """

@@ -1,6 +1,6 @@
 # python train.py [reward=score_only|sub_rewards|per_timestep] [sigma=0.05] [model=paper] [trainer=gpu] ...
-# The main job on the embedded default: label the data if missing, train (stage 1), evaluate on the test
-# split, print the results table and write the run's record into its Hydra output folder.
+# The main job on the embedded default: label the data if missing, train stage 1 and stage 2, evaluate on
+# the test split, print the results table and write the run's record into its Hydra output folder.
 defaults:
   - world: default
   - sim: navsim
@@ -16,10 +16,16 @@ defaults:
   - _self_
 seed: 0
 sigma: 0.05  # std of the Gaussian noise on the continuous rewards (EP, PDM score), training only
-batch_size: 32
+batch_size: 16
 num_workers: 0  # DataLoader workers (0: in the training process)
-label_workers: null  # processes labeling missing data; null: every core given
+label_workers: null  # processes labeling missing data and scoring stage 2 / evaluation; null: every core
 resume: null  # a checkpoint path to continue from (e.g. <run>/checkpoints/last.ckpt)
+stages:  # one fit: stage-1 epochs, then stage-2 epochs (the Trainer runs their sum)
+  stage1_epochs: 8
+  stage2_epochs: 1  # 0: no stage 2
+  stage2_vocab_draws: 32  # vocabulary trajectories (inverse density) beside the N proposals per scene
+  stage2_lr: 0.0003
+  stage2_scene_fraction: 0.4  # share of the scenes each stage-2 epoch labels online (its cost: ~0.1 s/scene)
 losses:
   decoder: 40.0
   selector: 10.0
@@ -30,8 +36,9 @@ losses:
     imitation: 10.0
     match_class: 10.0
     match_xy: 1.0
+  selector_ttc_bound: 2.0  # s, the paper's t_bound of the continuous stage-2 TTC label
 optim:
-  lr: 0.0003
+  lr: 0.001
   weight_decay: 0.0001
   warmup_fraction: 0.03
   min_lr: 0.000001
@@ -39,6 +46,7 @@ evaluation:
   split: test
   batch_size: 16
   proposal_counts: [1, 4]
+  latency_scenes: 8  # one-scene plans timed per component (Table 7) into the record; 0: none
 hydra:
   run:
     dir: outputs/train/${now:%Y-%m-%d_%H-%M-%S_%f}

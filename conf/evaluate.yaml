@@ -1,6 +1,6 @@
 # python evaluate.py checkpoint=<run>/checkpoints/last.ckpt [sampling.cfg_scale=3 sampling.num_proposals=16 ...]
 # Re-evaluates a trained model with other inference knobs, without training. The reward variant and the
-# features must be the checkpoint's (given here the same way as for train.py); a mismatch is an error.
+# features and the vocabulary must be the checkpoint's (given as for train.py); a mismatch is an error.
 defaults:
   - config
   - _self_

@@ -21,6 +21,8 @@ from flowr2a.models.selector import (
 )
 from flowr2a.models.selector_losses import selector_losses, ttc_label
 
+TTC_SCALES = {"ttc_bound": 2.0, "ttc_time_cap": 1.5}  # the paper's t_bound, our simulator's ttc_time cap
+
 B, P, T, A = 2, 5, 7, 4
 
 
@@ -140,7 +142,7 @@ def _perfect(labels: dict[str, torch.Tensor], stage2: bool) -> dict[str, torch.T
     out = {k: hard(labels[f"selector/{k}"]) for k in ("dac", "ep", "hc", "ttc")}
     out["nc"] = hard(labels["selector/nc"] == 1)
     if stage2:
-        out["ttc"] = torch.logit(ttc_label(labels["selector/ttc_time"]), eps=1e-6)
+        out["ttc"] = torch.logit(ttc_label(labels["selector/ttc_time"], 2.0), eps=1e-6)
         out["ttc_time"] = labels["selector/ttc_time"] / 1.5
         out["ego_area"] = hard(labels["selector/ego_area"])
     return out
@@ -149,24 +151,26 @@ def _perfect(labels: dict[str, torch.Tensor], stage2: bool) -> dict[str, torch.T
 def test_ttc_label():
     ttc_time = torch.full((2, 40), 1.5)
     ttc_time[1, 7] = 0.3
-    torch.testing.assert_close(ttc_label(ttc_time), torch.tensor([0.75, 0.15]))  # our 1.5 s cap -> <= 0.75
-    torch.testing.assert_close(ttc_label(torch.full((40,), 3.0)), torch.tensor(1.0))
+    torch.testing.assert_close(ttc_label(ttc_time, 2.0), torch.tensor([0.75, 0.15]))  # our 1.5 s cap -> <= 0.75
+    torch.testing.assert_close(ttc_label(torch.full((40,), 3.0), 2.0), torch.tensor(1.0))
 
 
 @pytest.mark.parametrize("stage2", [False, True])
 def test_losses_vanish_for_perfect_predictions(stage2):
     labels = _labels(3, 6)
-    perfect = selector_losses(_perfect(labels, stage2), labels, stage2=stage2)
+    perfect = selector_losses(_perfect(labels, stage2), labels, stage2=stage2, **TTC_SCALES)
     expected = {"nc", "dac", "ttc", "ep", "hc", "total"} | ({"ttc_time", "ego_area"} if stage2 else set())
     assert set(perfect) == expected
     for name, value in perfect.items():
         if not (stage2 and name in ("ttc", "total")):
             assert value < 1e-6, name
     if stage2:  # a soft target's BCE optimum is its entropy, not zero
-        q = ttc_label(labels["selector/ttc_time"])
+        q = ttc_label(labels["selector/ttc_time"], 2.0)
         entropy = F.binary_cross_entropy(q, q)
         torch.testing.assert_close(perfect["ttc"], entropy)
-    wrong = selector_losses({k: -v for k, v in _perfect(labels, stage2).items()}, labels, stage2=stage2)
+    wrong = selector_losses(
+        {k: -v for k, v in _perfect(labels, stage2).items()}, labels, stage2=stage2, **TTC_SCALES
+    )
     for name in expected:
         assert wrong[name] > perfect[name] + 0.1, name
 
@@ -176,7 +180,7 @@ def test_nc_half_counts_as_collision():
     labels["selector/nc"] = torch.tensor([[0.0, 0.5, 1.0]])
     predictions = _perfect(labels, stage2=False)
     predictions["nc"] = torch.tensor([[-30.0, -30.0, 30.0]])
-    assert selector_losses(predictions, labels, stage2=False)["nc"] < 1e-6
+    assert selector_losses(predictions, labels, stage2=False, **TTC_SCALES)["nc"] < 1e-6
 
 
 def test_tiny_overfit():
@@ -189,7 +193,7 @@ def test_tiny_overfit():
     start = time.perf_counter()
     first = None
     for _ in range(300):
-        loss = selector_losses(model(*inputs), labels, stage2=False)["total"]
+        loss = selector_losses(model(*inputs), labels, stage2=False, **TTC_SCALES)["total"]
         first = loss.item() if first is None else first
         optimiser.zero_grad()
         loss.backward()

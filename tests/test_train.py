@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+import torch
 from hydra import compose, initialize_config_dir
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -23,7 +24,10 @@ TINY = [
     "vocab.size=256",
     "vocab.source_logs=2",
     "vocab.holdout_logs=1",
-    "trainer.max_epochs=1",
+    "stages.stage1_epochs=1",
+    "stages.stage2_epochs=1",
+    "stages.stage2_vocab_draws=3",
+    "stages.stage2_scene_fraction=0.5",
     "batch_size=4",
     "sampling.num_proposals=4",
     "sampling.num_steps=4",
@@ -44,6 +48,9 @@ def composed(*overrides: str):
         ("sampling.t_max=1.5", "t_max"),
         ("sampling.num_proposals=0", "num_proposals"),
         ("sampling.num_steps=0", "num_steps"),
+        ("+trainer.max_epochs=3", "stages.stage1_epochs"),
+        ("model.selector.stage2_heads=false", "stage2_heads"),
+        ("stages.stage2_epochs=-1", "stage2_epochs"),
     ],
 )
 def test_bad_input_fails_before_any_work(override, message, tmp_path):
@@ -85,22 +92,52 @@ def test_tiny_end_to_end_run_writes_finite_metrics(trained):
     for key in ("selected@all/pdms", "selected@1/epdms", "anchor/pdms", "proposals/pdms_std", "oracle/pdms"):
         assert math.isfinite(metrics[key]) and 0 <= metrics[key] <= 1, key
     assert metrics["oracle/pdms"] >= metrics["selected@all/pdms"] >= 0
+    for component in ("perception", "reward_encoder", "denoising", "selector"):  # Table 7, per scene
+        assert 0 < metrics[f"latency/{component}_ms"] < metrics["latency/total_ms"], component
     assert record["config"]["sigma"] == 0.05
 
 
-def test_resume_continues_from_the_checkpoint(trained):
-    import torch
-
+def test_resume_continues_from_the_checkpoint_into_stage_2(trained):
+    """The tiny run did stage 1 (epoch 0) and stage 2 (epoch 1); resuming with one more stage-2 epoch
+    continues the same run, and stage 2 changes the selector only."""
     root, run_dir = trained
     checkpoint = run_dir / "checkpoints" / "last.ckpt"
-    steps = torch.load(checkpoint, weights_only=False)["global_step"]
+    before = torch.load(checkpoint, weights_only=False)
     second = root / "second"
     command = [sys.executable, str(ROOT / "train.py"), f"data.root={root / 'data'}", *TINY, f"hydra.run.dir={second}",
-               f"resume={checkpoint}", "trainer.max_epochs=2", "sampling.num_proposals=1"]  # fmt: skip
+               f"resume={checkpoint}", "stages.stage2_epochs=2", "sampling.num_proposals=1"]  # fmt: skip
     subprocess.run(command, cwd=ROOT, check=True, capture_output=True, timeout=600)
-    state = torch.load(second / "checkpoints" / "last.ckpt", weights_only=False)
-    assert state["epoch"] == 1 and state["global_step"] == 2 * steps  # one more epoch, not two from scratch
-    assert state["hyper_parameters"]["sigma"] == 0.05  # the config travels inside the checkpoint
+    after = torch.load(second / "checkpoints" / "last.ckpt", weights_only=False)
+    # 12 training scenes in batches of 4: a stage-1 epoch is 3 steps, a stage-2 epoch (6 scenes) 2 steps.
+    assert before["global_step"] == 3 + 2
+    assert after["epoch"] == 2 and after["global_step"] == 3 + 2 + 2  # one more epoch, not three
+    assert after["hyper_parameters"]["sigma"] == 0.05  # the config travels inside the checkpoint
+    changed = {
+        name.split(".")[1]
+        for name, value in after["state_dict"].items()
+        if value.is_floating_point() and not torch.equal(value, before["state_dict"][name])
+    }
+    assert changed == {"selector"}
+
+
+def test_stage2_labels_proposals_online(trained):
+    """Stage 2's loss reads labels made by our scorer for the decoder's proposals and the vocabulary draws."""
+    from flowr2a.sim.scene_pool import ScenePool
+    from flowr2a.sim.scorer import score
+    from flowr2a.training.online_labels import label_online
+
+    root, _ = trained
+    job, data, _, _ = train.build_data(composed(f"data.root={root / 'data'}", *TINY))
+    data.setup("fit")
+    trajectories = torch.as_tensor(data.datasets["train"].vocab_poses[None, :5]).repeat(2, 1, 1, 1)  # (2, 5, 8, 3)
+    pool = ScenePool(2)  # the pool's labels are the in-process ones
+    labels = label_online(data.scenes("train", [2, 3]), trajectories, data.scorer, pool)
+    pool.close()
+    expected = score(data.datasets["train"].split.scene(2), trajectories[0].double().numpy(), job.sim)
+    assert labels["ttc_time"].shape == (2, 5, 40) and labels["ego_area"].shape == (2, 5, 8, 2)
+    for name in ("nc", "dac", "ep", "hc", "ttc_time"):
+        assert labels[name][0].tolist() == getattr(expected, name).astype("float32").tolist(), name
+    assert labels["ego_area"][0].bool().tolist() == expected.ego_area.tolist()
 
 
 def test_evaluate_reuses_the_checkpoint_with_other_inference_knobs(trained):
@@ -121,6 +158,10 @@ def test_evaluate_reuses_the_checkpoint_with_other_inference_knobs(trained):
     wrong = subprocess.run([*base, "reward=score_only", f"hydra.run.dir={root / 'wrong'}"],
                            cwd=ROOT, capture_output=True, text=True, timeout=600)  # fmt: skip
     assert wrong.returncode != 0 and "was trained with reward=" in wrong.stderr
+    other_vocab = subprocess.run([*base, "vocab.size=300", f"hydra.run.dir={root / 'wrong_vocab'}"],
+                                 cwd=ROOT, capture_output=True, text=True, timeout=600)  # fmt: skip
+    assert other_vocab.returncode != 0 and "was trained with vocab=" in other_vocab.stderr
+    assert not (root / "wrong_vocab" / "metrics.json").exists()
 
 
 def test_reward_noise_only_in_training(trained, monkeypatch):
@@ -144,3 +185,35 @@ def test_reward_noise_only_in_training(trained, monkeypatch):
     module.eval()
     module.stage1_losses(batch)
     assert seen == [0.05, 0.0]
+
+
+def test_whole_model_overfits_a_tiny_batch(trained):
+    """Two scenes, no reward noise or condition dropout: 150 Adam steps cut the stage-1 loss (and the flow
+    loss alone) by more than an order of magnitude."""
+    root, _ = trained
+    torch.manual_seed(0)
+    deterministic = ["sigma=0", "model.reward_encoder.keep_all=1.0", "model.reward_encoder.drop_all=0.0",
+                     "model.reward_encoder.drop_each=0.0", "model.decoder.agent_dropout=0.0"]  # fmt: skip
+    _, module, data, _, _ = train.build(composed(f"data.root={root / 'data'}", *TINY, *deterministic))
+    data.setup("fit")
+    batch = next(iter(data.datasets["train"].loader(batch_size=2, shuffle=False)))
+    optimiser = torch.optim.Adam(module.parameters(), lr=1e-3)
+    module.train()
+    history = []
+    for _ in range(150):
+        losses = module.stage1_losses(batch)
+        optimiser.zero_grad()
+        losses["total"].backward()
+        optimiser.step()
+        history.append({k: losses[k].item() for k in ("total", "decoder/flow")})
+    for key in ("total", "decoder/flow"):
+        final = sum(h[key] for h in history[-5:]) / 5
+        assert final < history[0][key] / 10, (key, history[0][key], final)
+
+
+@pytest.mark.parametrize("kind, written", [("csv", "metrics.csv"), ("tensorboard", "events.out.tfevents.*")])
+def test_each_logger_writes_its_files(kind, written, tmp_path):
+    logger = train.logger_for(composed(f"logger={kind}"), tmp_path)
+    logger.log_metrics({"train_loss": 1.5}, step=0)
+    logger.finalize("success")
+    assert list(tmp_path.rglob(written)), sorted(tmp_path.rglob("*"))

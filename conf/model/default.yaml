@@ -58,7 +58,7 @@ selector:
   coord_clamp: 32.0
   num_frequencies: 8
   head_hidden_blocks: 2
-  stage2_heads: false
+  stage2_heads: true  # the ttc_time and ego_area heads that stage 2 trains
   ttc_time_steps: 40
   score_weights:
     ep: 1.0
@@ -71,4 +71,4 @@ codec:
   y_span: 46.0
   range: 2.0
 flow_min_denominator: 0.05
-ttc_time_cap: 1.5
+ttc_time_cap: ${sim.ttc_time_horizon}  # s: r_high's ttc_time and the selector's ttc_time scale: the simulator's cap

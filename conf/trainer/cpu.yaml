@@ -1,7 +1,6 @@
 # Lightning Trainer arguments (any Trainer keyword may be added here or with +trainer.key=value).
 accelerator: cpu
 devices: 1
-max_epochs: 6
 precision: 32-true
 log_every_n_steps: 10
 gradient_clip_val: null

@@ -14,7 +14,7 @@ completeness of every shard and the size (and SHA-256) of every file.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -84,14 +84,30 @@ class Shard:
     path: Path
     arrays: dict[str, np.ndarray]
     num_scenes: int
+    # The scene archive stays open with an index of its members per scene: opening a zip of ~30k members
+    # re-reads its whole directory (0.16 s), which would cost more than scoring the scene.
+    _archive: np.lib.npyio.NpzFile | None = field(default=None, init=False, repr=False, compare=False)
+    _members: dict[str, list[str]] | None = field(default=None, init=False, repr=False, compare=False)
 
     def scene(self, local_index: int) -> Scene:
-        archive = self.path / "scenes.npz"
-        if not archive.exists():
-            raise StoreError(f"{archive} is missing: this store was labeled with data.store_scenes=false")
+        archive, members = self._scene_archive()
         prefix = f"{local_index}/"
-        with np.load(archive, allow_pickle=False) as data:  # members are read lazily, one scene only
-            return Scene.from_arrays({k[len(prefix) :]: data[k] for k in data.files if k.startswith(prefix)})
+        # members are read lazily, one scene only
+        return Scene.from_arrays({k[len(prefix) :]: archive[k] for k in members.get(prefix, ())})
+
+    def _scene_archive(self) -> tuple[np.lib.npyio.NpzFile, dict[str, list[str]]]:
+        if self._archive is None:
+            path = self.path / "scenes.npz"
+            if not path.exists():
+                raise StoreError(f"{path} is missing: this store was labeled with data.store_scenes=false")
+            self._archive = np.load(path, allow_pickle=False)
+            self._members = {}
+            for key in self._archive.files:
+                self._members.setdefault(key[: key.index("/") + 1], []).append(key)
+        return self._archive, self._members
+
+    def __getstate__(self):  # an open file does not travel to DataLoader workers; each reopens its own
+        return {**self.__dict__, "_archive": None, "_members": None}
 
 
 def open_shard(

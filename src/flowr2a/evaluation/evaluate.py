@@ -3,10 +3,13 @@ them simulated by our scorer as NAVSIM evaluates a submission; the imitation anc
 
 from __future__ import annotations
 
+from itertools import islice, repeat
+
 import torch
 from tqdm import tqdm
 
 from flowr2a.data.dataset import DenseRewardDataset
+from flowr2a.evaluation.latency import median_latency_ms
 from flowr2a.evaluation.proposal_metrics import (
     EvaluationConfig,
     mean_over_scenes,
@@ -16,6 +19,7 @@ from flowr2a.evaluation.proposal_metrics import (
 from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.flowr2a import FlowR2A
 from flowr2a.sim.config import ScorerConfig
+from flowr2a.sim.scene_pool import ScenePool
 
 
 @torch.no_grad()
@@ -27,23 +31,35 @@ def evaluate_planner(
     scorer: ScorerConfig,
     batch_size: int,
     seed: int,
+    pool: ScenePool | None = None,
 ) -> dict[str, float]:
-    """Means over the split's scenes of `selected@k/...`, `proposals/...`, `oracle/...` and `anchor/...`."""
+    """Means over the split's scenes of `selected@k/...`, `proposals/...`, `oracle/...` and `anchor/...`,
+    and the per-component latency of planning one scene (`latency/<component>_ms`, medians)."""
     generator = torch.Generator().manual_seed(seed)
+    pool = pool or ScenePool(1)
     model.eval()
-    records, anchors = [], []
+    records = []
     loader = dataset.loader(batch_size, shuffle=False)
     for batch in tqdm(loader, desc="evaluate", unit="batch"):
         features = model.encode_scene(batch)
         proposals, scores = model.propose(features, sampling, generator)  # (B, N, 8, 3), (B, N)
-        for row, index in enumerate(batch["scene_index"].tolist()):
-            scene = dataset.split.scene(index)
-            records.append(
-                scene_metrics(scene, proposals[row].double().numpy(), scores[row].numpy(), cfg, scorer)
-            )
-            anchors.append(trajectory_metrics(scene, features.anchor[row].double().numpy(), scorer))
-    anchor = {f"anchor/{k}": v for k, v in mean_over_scenes(anchors).items()}
-    return {**mean_over_scenes(records), **anchor, "scenes": float(len(records))}
+        scenes = [dataset.split.scene(i) for i in batch["scene_index"].tolist()]
+        records += pool.map(
+            scene_records, scenes, list(proposals.double().cpu().numpy()), list(scores.cpu().numpy()),
+            list(features.anchor.double().cpu().numpy()), repeat(cfg), repeat(scorer),
+        )  # fmt: skip
+    anchor = {f"anchor/{k}": v for k, v in mean_over_scenes([a for _, a in records]).items()}
+    metrics = {**mean_over_scenes([r for r, _ in records]), **anchor, "scenes": float(len(records))}
+    if cfg.latency_scenes:
+        singles = list(islice(dataset.loader(1, shuffle=False), cfg.latency_scenes))
+        metrics |= median_latency_ms(model, singles, sampling)
+        metrics["latency/torch_threads"] = float(torch.get_num_threads())
+    return metrics
+
+
+def scene_records(scene, proposals, scores, anchor, cfg: EvaluationConfig, scorer: ScorerConfig):
+    """One scene's proposal metrics and its anchor's metrics (a module-level function for the pool)."""
+    return scene_metrics(scene, proposals, scores, cfg, scorer), trajectory_metrics(scene, anchor, scorer)
 
 
 def results_table(metrics: dict[str, float]) -> str:
@@ -59,4 +75,7 @@ def results_table(metrics: dict[str, float]) -> str:
         lines.append(f"| {label} | " + " | ".join(cells) + " |")
     quality = [k for k in sorted(metrics) if k.startswith(("proposals/", "oracle/"))]
     lines.append("\n" + ", ".join(f"{k} = {metrics[k]:.3f}" for k in quality))
+    latency = [k for k in sorted(metrics) if k.startswith("latency/") and k.endswith("_ms")]
+    if latency:
+        lines.append(", ".join(f"{k} = {metrics[k]:.1f}" for k in latency))
     return "\n".join(lines)

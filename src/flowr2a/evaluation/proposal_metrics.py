@@ -30,10 +30,13 @@ QUALITY_METRICS = ("pdms", "epdms", "ep", "ttc")  # Table 3: per proposal count,
 @dataclass(frozen=True)
 class EvaluationConfig:
     proposal_counts: tuple[int, ...] = (1, 4)  # selection among the first k proposals, besides all of them
+    latency_scenes: int = 8  # one-scene batches timed per component (Table 7); 0: no latency record
 
     def __post_init__(self):
         if any(k < 1 for k in self.proposal_counts):
             raise ValueError(f"evaluation.proposal_counts={list(self.proposal_counts)}: each must be >= 1")
+        if self.latency_scenes < 0:
+            raise ValueError(f"evaluation.latency_scenes={self.latency_scenes} must be >= 0")
 
 
 def scene_metrics(

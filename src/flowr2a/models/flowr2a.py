@@ -34,7 +34,7 @@ class FlowR2AConfig:
     selector: SelectorConfig = field(default_factory=SelectorConfig)
     codec: TrajectoryCodec = field(default_factory=TrajectoryCodec)
     flow_min_denominator: float = 0.05  # the 1 - t clip of the velocity conversion, in the loss only
-    ttc_time_cap: float = 1.5  # s: r_high's ttc_time ("no collision within the horizon")
+    ttc_time_cap: float = 1.5  # s: the simulator's ttc_time cap (conf: sim.ttc_time_horizon); r_high asks for it
 
     @classmethod
     def from_dict(cls, data: dict | None, features: FeatureConfig) -> FlowR2AConfig:

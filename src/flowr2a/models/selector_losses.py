@@ -21,12 +21,10 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
-TTC_BOUND = 2.0  # s, the paper's t_bound of the continuous TTC label
-TTC_TIME_CAP = 1.5  # s, our simulator's ttc_time cap (sim.ttc_time_horizon); scales the ttc_time regression
 BINARY_HEADS = ("dac", "ep", "hc")
 
 
-def ttc_label(ttc_time: Tensor, bound: float = TTC_BOUND) -> Tensor:
+def ttc_label(ttc_time: Tensor, bound: float) -> Tensor:
     """Continuous TTC label min(ttc_min, t_bound) / t_bound: (..., 40) seconds -> (...,).
 
     0 at a collision, 1 when none is projected within t_bound. Our ttc_time is capped at 1.5 s, so with the
@@ -54,10 +52,15 @@ def selector_losses(
     predictions: dict[str, Tensor],
     labels: dict[str, Tensor],
     stage2: bool,
-    ttc_bound: float = TTC_BOUND,
-    ttc_time_cap: float = TTC_TIME_CAP,
+    *,
+    ttc_bound: float,
+    ttc_time_cap: float,
 ) -> dict[str, Tensor]:
-    """Per-head losses (means over trajectories) and their sum `total`."""
+    """Per-head losses (means over trajectories) and their sum `total`.
+
+    ttc_bound: the paper's t_bound (s) of the continuous TTC label (`losses.selector_ttc_bound`);
+    ttc_time_cap: the simulator's ttc_time cap (s, `sim.ttc_time_horizon`), the scale of the regression.
+    """
     losses = {"nc": _bce(predictions["nc"], (_label(labels, "nc") == 1.0).float())}
     for name in BINARY_HEADS:
         losses[name] = _bce(predictions[name], _label(labels, name))

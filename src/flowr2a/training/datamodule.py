@@ -1,15 +1,29 @@
 """The LightningDataModule of the dense action-reward dataset: labels whatever is missing (once, on the
-main process), then serves the train / val / test splits of the store that the configuration addresses."""
+main process), then serves the train / val / test splits of the store that the configuration addresses.
+
+Stage 2 (`flowr2a.training.stages`) reads other draws than stage 1: no decoder pairs, and
+`stage2_vocab_draws` vocabulary trajectories for the selector, over `stage2_scene_fraction` of the
+scenes. The loaders are rebuilt every epoch
+(Trainer(reload_dataloaders_every_n_epochs=1)) and pick the draws of the epoch's stage. The module's
+online labels read the scenes, the evaluation scorer and the scoring pool from here.
+"""
 
 from __future__ import annotations
 
+import dataclasses
+
 import lightning as L
+from torch.utils.data import RandomSampler
 
 from flowr2a.data.config import SPLITS, SamplerConfig
 from flowr2a.data.dataset import DenseRewardDataset, TensorBatchLoader
 from flowr2a.data.labeling import LabelJob
 from flowr2a.data.pipeline import ensure_labeled, open_store_split
 from flowr2a.data.vocabulary import VocabConfig
+from flowr2a.sim.config import ScorerConfig
+from flowr2a.sim.scene_pool import ScenePool
+from flowr2a.training.stages import StagesConfig
+from flowr2a.world.scene import Scene
 
 
 class DenseRewardDataModule(L.LightningDataModule):
@@ -21,6 +35,7 @@ class DenseRewardDataModule(L.LightningDataModule):
         batch_size: int,
         num_workers: int = 0,
         label_workers: int = 1,
+        stages: StagesConfig | None = None,
     ):
         super().__init__()
         if batch_size < 1 or num_workers < 0 or label_workers < 1:
@@ -29,9 +44,26 @@ class DenseRewardDataModule(L.LightningDataModule):
                 f"label_workers={label_workers} (>= 1)"
             )
         self.job, self.vocab_cfg, self.sampler = job, vocab, sampler
+        self.stages = stages or StagesConfig()
+        self.stage2_sampler = dataclasses.replace(
+            sampler, decoder_draws=0, selector_draws=self.stages.stage2_vocab_draws
+        )
         self.batch_size, self.num_workers, self.label_workers = batch_size, num_workers, label_workers
         self.datasets: dict[str, DenseRewardDataset] = {}
         self.vocab = None
+        self.scene_pool = ScenePool(label_workers)  # scores stage 2's online labels
+
+    def teardown(self, stage: str) -> None:
+        self.scene_pool.close()
+
+    @property
+    def scorer(self) -> ScorerConfig:
+        """The evaluation's scorer (EP normalised pairwise), which also labels stage 2 online."""
+        return self.job.sim
+
+    def scenes(self, split: str, scene_index) -> list[Scene]:
+        """The stored scenes of a batch's `scene_index` (B,)."""
+        return [self.datasets[split].split.scene(int(i)) for i in scene_index]
 
     def prepare_data(self) -> None:
         # Lightning calls this on one process per node: labeling never runs twice at once on a machine.
@@ -44,9 +76,17 @@ class DenseRewardDataModule(L.LightningDataModule):
                 self.datasets[split] = DenseRewardDataset(store, self.vocab, self.sampler)
 
     def _loader(self, split: str, shuffle: bool) -> TensorBatchLoader:
-        return self.datasets[split].loader(
+        dataset, order = self.datasets[split], None
+        if self.trainer is not None and self.stages.stage_of(self.trainer.current_epoch) == 2:
+            dataset = DenseRewardDataset(dataset.split, self.vocab, self.stage2_sampler)
+            # Online labeling is stage 2's cost: an epoch labels a share of the scenes (training: a new
+            # random share each epoch; validation: the same first scenes every epoch).
+            count = max(1, round(self.stages.stage2_scene_fraction * len(dataset)))
+            order = RandomSampler(dataset, num_samples=count) if shuffle else range(count)
+        return dataset.loader(
             self.batch_size,
-            shuffle=shuffle,
+            shuffle=shuffle and order is None,
+            sampler=order,
             num_workers=self.num_workers,
             persistent_workers=self.num_workers > 0,
         )

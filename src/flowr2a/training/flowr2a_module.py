@@ -1,8 +1,12 @@
-"""The LightningModule of FlowR2A: losses, optimiser and schedule, logging. The model itself is plain torch
-(`flowr2a.models.flowr2a`); this module only wires it to Lightning, as NAVSIM's agent contract does.
+"""The LightningModule of FlowR2A: both training stages, optimiser and schedule, logging. The model itself is
+plain torch (`flowr2a.models.flowr2a`); this module only wires it to Lightning, as NAVSIM's agent contract does.
 
 Stage 1 trains everything jointly: 40 x flow loss + the perception auxiliaries (agent class 10, box 1, BEV 14,
 imitation 10) + 10 x the selector loss on its own vocabulary draw (paper, "Stage 1"; weights in conf/).
+Stage 2 freezes all but the selector and trains it with the stage-2 heads (`ttc_time`, `ego_area`) on the
+decoder's proposals, made with the inference sampling config and labeled online by our simulator, mixed with
+the batch's vocabulary draw (`flowr2a.training.stages`). Online labels need the scenes and the scorer, which
+the DenseRewardDataModule serves (`scenes`, `scorer`, `scene_pool`).
 """
 
 from __future__ import annotations
@@ -15,24 +19,32 @@ import torch
 
 from flowr2a.config_utils import from_dict
 from flowr2a.data.features import FeatureConfig
+from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.flowr2a import FlowR2A, FlowR2AConfig
 from flowr2a.models.perception_losses import PerceptionLossWeights, perception_losses
 from flowr2a.models.reward_encoder import RewardVariant
 from flowr2a.models.selector_losses import selector_losses
+from flowr2a.training.online_labels import label_online
+from flowr2a.training.stages import StagesConfig
 
 
 @dataclass(frozen=True)
-class LossWeights:
+class LossConfig:
     decoder: float = 40.0
     selector: float = 10.0
     perception: PerceptionLossWeights = field(default_factory=PerceptionLossWeights)
+    selector_ttc_bound: float = 2.0  # s, the paper's t_bound of the continuous stage-2 TTC label
+
+    def __post_init__(self):
+        if self.selector_ttc_bound <= 0:
+            raise ValueError(f"losses.selector_ttc_bound={self.selector_ttc_bound} must be > 0 (seconds)")
 
 
 @dataclass(frozen=True)
 class OptimConfig:
     lr: float = 3e-4
     weight_decay: float = 1e-4
-    warmup_fraction: float = 0.03  # of all steps, at least one step
+    warmup_fraction: float = 0.03  # of each stage's steps, at least one step
     min_lr: float = 1e-6
 
     def __post_init__(self):
@@ -42,21 +54,52 @@ class OptimConfig:
             )
 
 
+def warmup_cosine(step: int, total: int, warmup_fraction: float, floor: float) -> float:
+    """LR factor of a linear warm-up, then a cosine decay from 1 to `floor`, over `total` steps."""
+    warmup = max(1, int(warmup_fraction * total))
+    if step < warmup:
+        return (step + 1) / warmup
+    progress = min(1.0, (step - warmup) / max(1, total - warmup))
+    return floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * progress))
+
+
 class FlowR2AModule(L.LightningModule):
     """Built from plain dicts (the resolved config), which Lightning saves inside every checkpoint."""
 
-    def __init__(self, model: dict, reward: dict, features: dict, sigma: float, losses: dict, optim: dict):
+    def __init__(
+        self,
+        model: dict,
+        reward: dict,
+        features: dict,
+        vocab: dict,
+        sigma: float,
+        losses: dict,
+        optim: dict,
+        stages: dict,
+        sampling: dict,
+    ):
         super().__init__()
         if sigma < 0:
             raise ValueError(f"sigma={sigma} must be >= 0 (the std of the reward noise in training)")
-        self.save_hyperparameters()
-        feature_cfg = FeatureConfig.from_dict(features)
+        self.save_hyperparameters()  # `vocab` is kept only to refuse a checkpoint on another vocabulary
         self.variant = RewardVariant.from_dict(reward)
-        self.model = FlowR2A(FlowR2AConfig.from_dict(model, feature_cfg), self.variant)
+        self.model = FlowR2A(FlowR2AConfig.from_dict(model, FeatureConfig.from_dict(features)), self.variant)
         self.sigma = sigma
-        self.losses = from_dict(LossWeights, losses, "losses")
+        self.losses = from_dict(LossConfig, losses, "losses")
         self.optim = from_dict(OptimConfig, optim, "optim")
+        self.stages = from_dict(StagesConfig, stages, "stages")
+        self.stage2_sampling = from_dict(SamplingConfig, sampling, "sampling")  # proposals of stage 2
+        if self.stages.stage2_epochs and not self.model.cfg.selector.stage2_heads:
+            raise ValueError(
+                f"stages.stage2_epochs={self.stages.stage2_epochs} needs model.selector.stage2_heads=true "
+                "(stage 2 trains the ttc_time and ego_area heads)"
+            )
 
+    @property
+    def stage(self) -> int:
+        return self.stages.stage_of(self.current_epoch)
+
+    # ----------------------------------------------------------------------------------- losses
     def stage1_losses(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         features = self.model.encode_scene(batch)
         out = {
@@ -64,9 +107,8 @@ class FlowR2AModule(L.LightningModule):
             for k, v in perception_losses(features, batch, self.losses.perception).items()
         }
         out["decoder/flow"] = self.model.decoder_loss(features, batch, self.sigma if self.training else 0.0)
-        selector_input = batch["selector/trajectory"]
-        predictions = self.model.score_trajectories(features, selector_input)
-        out.update({f"selector/{k}": v for k, v in selector_losses(predictions, batch, stage2=False).items()})
+        predictions = self.model.score_trajectories(features, batch["selector/trajectory"])
+        out.update({f"selector/{k}": v for k, v in self._selector_losses(predictions, batch, False).items()})
         out["total"] = (
             out["perception/total"]
             + self.losses.decoder * out["decoder/flow"]
@@ -74,32 +116,78 @@ class FlowR2AModule(L.LightningModule):
         )
         return out
 
+    def stage2_losses(self, batch: dict[str, torch.Tensor], split: str) -> dict[str, torch.Tensor]:
+        with torch.no_grad():  # the frozen parts give the selector its inputs and the proposals
+            features = self.model.encode_scene(batch)
+            proposals, _ = self.model.propose(features, self.stage2_sampling)  # (B, N, 8, 3)
+        trajectories = torch.cat([proposals, batch["selector/trajectory"]], dim=1)  # (B, N + V2, 8, 3)
+        data = self.trainer.datamodule
+        scenes = data.scenes(split, batch["scene_index"])
+        labels = label_online(scenes, trajectories, data.scorer, data.scene_pool)
+        predictions = self.model.score_trajectories(features, trajectories)
+        out = {f"selector/{k}": v for k, v in self._selector_losses(predictions, labels, True).items()}
+        out["total"] = out["selector/total"]
+        return out
+
+    def _selector_losses(self, predictions, labels, stage2: bool) -> dict[str, torch.Tensor]:
+        return selector_losses(
+            predictions,
+            labels,
+            stage2,
+            ttc_bound=self.losses.selector_ttc_bound,
+            ttc_time_cap=self.model.cfg.ttc_time_cap,
+        )
+
+    def _losses(self, batch, split: str) -> dict[str, torch.Tensor]:
+        return self.stage1_losses(batch) if self.stage == 1 else self.stage2_losses(batch, split)
+
     def training_step(self, batch, batch_index):
-        losses = self.stage1_losses(batch)
-        self.log_dict({f"train/{k}": v for k, v in losses.items()}, batch_size=len(batch["scene_index"]))
-        self.log("train_loss", losses["total"], prog_bar=True, batch_size=len(batch["scene_index"]))
+        losses = self._losses(batch, "train")
+        self._log(losses, "train", len(batch["scene_index"]))
         return losses["total"]
 
     def validation_step(self, batch, batch_index):
-        losses = self.stage1_losses(batch)
-        self.log_dict({f"val/{k}": v for k, v in losses.items()}, batch_size=len(batch["scene_index"]))
-        self.log("val_loss", losses["total"], prog_bar=True, batch_size=len(batch["scene_index"]))
+        self._log(self._losses(batch, "val"), "val", len(batch["scene_index"]))
 
+    def _log(self, losses: dict[str, torch.Tensor], split: str, batch_size: int) -> None:
+        prefix = f"{split}/" if self.stage == 1 else f"{split}/stage2/"
+        self.log_dict({prefix + k: v for k, v in losses.items()}, batch_size=batch_size)
+        self.log(f"{split}_loss", losses["total"], prog_bar=True, batch_size=batch_size)
+
+    # ----------------------------------------------------------------------------------- stage 2
+    def on_train_epoch_start(self) -> None:
+        if self.stage == 2:
+            for name, parameter in self.model.named_parameters():
+                parameter.requires_grad_(name.startswith("selector."))
+            self.train()
+
+    def train(self, mode: bool = True):
+        """In stage 2 the frozen parts stay in eval mode (no dropout in the proposals or the features),
+        whoever switches the module to training (Lightning does after every validation)."""
+        super().train(mode)
+        if mode and self.stage == 2:
+            for part in (self.model.perception, self.model.reward_encoder, self.model.decoder):
+                part.eval()
+        return self
+
+    # ------------------------------------------------------------------------------ optimisation
     def configure_optimizers(self):
         optimiser = torch.optim.AdamW(
-            [p for p in self.parameters() if p.requires_grad],
-            lr=self.optim.lr,
-            weight_decay=self.optim.weight_decay,
+            self.parameters(), lr=self.optim.lr, weight_decay=self.optim.weight_decay
         )
-        total = max(1, int(self.trainer.estimated_stepping_batches))
-        warmup = max(1, int(self.optim.warmup_fraction * total))
+        # Lightning estimates all epochs at stage 1's length; a stage-2 epoch covers a share of the scenes.
+        estimate = max(1, int(self.trainer.estimated_stepping_batches))
+        stage1_steps = round(estimate * self.stages.stage1_epochs / self.stages.total_epochs)
+        total = stage1_steps + max(1, round((estimate - stage1_steps) * self.stages.stage2_scene_fraction))
         floor = self.optim.min_lr / self.optim.lr
+        stage2_scale = self.stages.stage2_lr / self.optim.lr
 
-        def factor(step: int) -> float:  # linear warm-up, then cosine decay to min_lr
-            if step < warmup:
-                return (step + 1) / warmup
-            progress = min(1.0, (step - warmup) / max(1, total - warmup))
-            return floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * progress))
+        def factor(step: int) -> float:  # each stage its own warm-up and cosine decay
+            if step < stage1_steps:
+                return warmup_cosine(step, stage1_steps, self.optim.warmup_fraction, floor)
+            return stage2_scale * warmup_cosine(
+                step - stage1_steps, total - stage1_steps, self.optim.warmup_fraction, floor
+            )
 
         scheduler = torch.optim.lr_scheduler.LambdaLR(optimiser, factor)
         return {"optimizer": optimiser, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}

@@ -1,0 +1,44 @@
+"""Stage-2 labels made during training: the decoder's own proposals (and the vocabulary draws mixed with
+them) simulated and scored by our scorer, as the evaluation will score the selector's pick.
+
+Every trajectory of a scene is labeled in one scorer call with the evaluation's scorer config (EP
+normalised pairwise against the reference plan, as NAVSIM evaluates), so proposals and vocabulary draws
+carry labels of one definition; the store's vocabulary labels (EP normalised over the whole vocabulary)
+would not be comparable with the proposals'.
+"""
+
+from __future__ import annotations
+
+from itertools import repeat
+
+import numpy as np
+import torch
+from torch import Tensor
+
+from flowr2a.sim.config import ScorerConfig
+from flowr2a.sim.scene_pool import ScenePool
+from flowr2a.sim.scorer import score
+from flowr2a.world.scene import Scene
+
+# What the stage-2 selector loss reads (flowr2a.models.selector_losses), per trajectory.
+STAGE2_LABELS = ("nc", "dac", "ep", "hc", "ttc_time", "ego_area")
+
+
+def scene_labels(scene: Scene, trajectories: np.ndarray, scorer: ScorerConfig) -> dict[str, np.ndarray]:
+    """Labels of one scene's (P, 8, 3) trajectories: nc, dac, ep, hc (P,); ttc_time (P, 40); ego_area (P, 8, 2)."""
+    result = score(scene, trajectories, scorer)
+    return {name: np.asarray(getattr(result, name)) for name in STAGE2_LABELS}
+
+
+def label_online(
+    scenes: list[Scene], trajectories: Tensor, scorer: ScorerConfig, pool: ScenePool | None = None
+) -> dict[str, Tensor]:
+    """Labels (B, P, ...) of `trajectories` (B, P, 8, 3) ego frame, one scorer call per scene."""
+    arrays = list(trajectories.detach().double().cpu().numpy())  # B x (P, 8, 3)
+    per_scene = (pool or ScenePool(1)).map(scene_labels, scenes, arrays, repeat(scorer))
+    return {
+        name: torch.from_numpy(np.stack([labels[name] for labels in per_scene]))
+        .float()
+        .to(trajectories.device)
+        for name in STAGE2_LABELS
+    }
