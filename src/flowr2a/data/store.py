@@ -91,8 +91,7 @@ class Shard:
 
     def scene(self, local_index: int) -> Scene:
         archive, members = self._scene_archive()
-        prefix = f"{local_index}/"
-        # members are read lazily, one scene only
+        prefix = f"{local_index}/"  # members are read lazily: this scene's only
         return Scene.from_arrays({k[len(prefix) :]: archive[k] for k in members.get(prefix, ())})
 
     def _scene_archive(self) -> tuple[np.lib.npyio.NpzFile, dict[str, list[str]]]:

@@ -2,10 +2,10 @@
 main process), then serves the train / val / test splits of the store that the configuration addresses.
 
 Stage 2 (`flowr2a.training.stages`) reads other draws than stage 1: no decoder pairs, and
-`stage2_vocab_draws` vocabulary trajectories for the selector, over `stage2_scene_fraction` of the
-scenes. The loaders are rebuilt every epoch
-(Trainer(reload_dataloaders_every_n_epochs=1)) and pick the draws of the epoch's stage. The module's
-online labels read the scenes, the evaluation scorer and the scoring pool from here.
+`stage2_vocab_draws` vocabulary trajectories for the selector, over `stage2_scene_fraction` of the scenes.
+The loaders are rebuilt every epoch (Trainer(reload_dataloaders_every_n_epochs=1)) and pick the draws of
+the epoch's stage. The module's online labels read the scenes, the evaluation scorer and the scoring pool
+from here.
 """
 
 from __future__ import annotations
