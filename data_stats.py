@@ -43,7 +43,7 @@ def markdown(stats: dict, sampled: dict, good: float, command: str) -> str:
     lines.append("Share of vocabulary entries violating each hard constraint (over all scene-entry pairs):\n")
     cols = [*HARD_CONSTRAINTS, "any"]
     lines += [
-        "| group | scenes | " + " | ".join(c.upper() for c in cols) + " | PDM score > 0.8 | human PDM score |"
+        "| group | scenes | " + " | ".join(c.upper() for c in cols) + f" | PDM score > {good:g} | human PDM score |"
     ]
     lines += ["|---" * (len(cols) + 4) + "|"]
     for g in groups:
@@ -65,11 +65,11 @@ def markdown(stats: dict, sampled: dict, good: float, command: str) -> str:
     lines += ["| metric | summary |", "|---|---|"]
     for m, summary in stats["all"]["distributions"].items():
         lines.append(f"| {m} | " + ", ".join(f"{k}={v:.3f}" for k, v in summary.items()) + " |")
-    lines.append("\nPDM score of sampled pairs by sampler alpha (mean, share > 0.8, share == 0):\n")
-    lines += ["| alpha | mean | > 0.8 | == 0 |", "|---|---|---|---|"]
+    lines.append(f"\nPDM score of sampled pairs by sampler alpha (mean, share > {good:g}, share == 0):\n")
+    lines += [f"| alpha | mean | > {good:g} | == 0 |", "|---|---|---|---|"]
     for alpha, scores in sampled.items():
         lines.append(
-            f"| {alpha} | {scores.mean():.3f} | {np.mean(scores > 0.8):.3f} | {np.mean(scores == 0):.3f} |"
+            f"| {alpha} | {scores.mean():.3f} | {np.mean(scores > good):.3f} | {np.mean(scores == 0):.3f} |"
         )
     return "\n".join(lines) + "\n"
 

@@ -46,8 +46,8 @@ def main(cfg: DictConfig) -> float:
     data.prepare_data()
     data.setup("test")
     metrics = evaluate_planner(
-        module.model, data.datasets[cfg.evaluation.split], sampling, evaluation, job.sim,
-        int(cfg.evaluation.batch_size), int(cfg.seed), data.scene_pool,
+        module.model, data.datasets[evaluation.split], sampling, evaluation, job.sim, int(cfg.seed),
+        data.scene_pool,
     )  # fmt: skip
     data.scene_pool.close()
     print(results_table(metrics))

@@ -34,9 +34,10 @@ def main(cfg: DictConfig) -> None:
     splits, shard, workers = parse_request(cfg)
     for split in splits:  # check every split's shard range before the first one starts
         shard.logs(job.data.split(split).num_logs)
-    path = prepare_store(job, vocab)[0]  # split=none stops here: the vocabulary and manifest, built once
     for split in splits:
-        label_shard(job, vocab, split, shard, workers)
+        path = label_shard(job, vocab, split, shard, workers)  # builds the vocabulary and manifest first
+    if not splits:  # split=none: the vocabulary and manifest only
+        path = prepare_store(job, vocab)[0]
     print(f"store: {path}")
 
 

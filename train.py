@@ -37,9 +37,7 @@ def build_data(cfg: DictConfig):
     job, vocab = job_from_config(cfg)
     sampler = SamplerConfig.from_dict(plain(cfg, "sampler"))
     sampling = from_dict(SamplingConfig, plain(cfg, "sampling"), "sampling")
-    evaluation = EvaluationConfig(
-        tuple(cfg.evaluation.proposal_counts), int(cfg.evaluation.latency_scenes)
-    )
+    evaluation = from_dict(EvaluationConfig, plain(cfg, "evaluation"), "evaluation")
     stages = from_dict(StagesConfig, plain(cfg, "stages"), "stages")
     label_workers = available_cores() if cfg.label_workers is None else int(cfg.label_workers)
     data = DenseRewardDataModule(
@@ -90,9 +88,8 @@ def main(cfg: DictConfig) -> float:
         callbacks=[ModelCheckpoint(dirpath=run_dir / "checkpoints", save_last=True)],
     )
     trainer.fit(module, datamodule=data, ckpt_path=cfg.resume)
-    split = data.datasets[cfg.evaluation.split]
     metrics = evaluate_planner(
-        module.model, split, sampling, evaluation, job.sim, int(cfg.evaluation.batch_size), int(cfg.seed),
+        module.model, data.datasets[evaluation.split], sampling, evaluation, job.sim, int(cfg.seed),
         data.scene_pool,
     )
     data.scene_pool.close()

@@ -51,6 +51,7 @@ def composed(*overrides: str):
         ("+trainer.max_epochs=3", "stages.stage1_epochs"),
         ("model.selector.stage2_heads=false", "stage2_heads"),
         ("stages.stage2_epochs=-1", "stage2_epochs"),
+        ("evaluation.split=holdout", "evaluation.split"),
     ],
 )
 def test_bad_input_fails_before_any_work(override, message, tmp_path):

@@ -1,9 +1,9 @@
 # The embedded default: small enough to train on a CPU in minutes.
-# Sizes that must agree between parts (decoder d_cond / d_context, selector d_context / d_bev / BEV extent,
-# perception input shapes) are derived from the reward encoder, the perception and conf/features.
+# Sizes that must agree between parts (decoder d_cond / d_context / num_waypoints, selector d_context / d_bev /
+# num_waypoints / BEV extent, perception input shapes and poses) are derived from the reward encoder, the
+# perception and conf/features.
 perception:
   bev_classes: 7
-  num_poses: 8
   stage_channels:
   - 16
   - 32
@@ -43,7 +43,6 @@ decoder:
   ffn_mult: 4
   agent_dropout: 0.1
   d_time: 64
-  num_waypoints: 8
   pose_dim: 4
   pose_frequencies: 16
   pose_scale: 6.283185307179586
@@ -54,7 +53,6 @@ selector:
   heads: 4
   ffn_mult: 4
   dropout: 0.0
-  num_waypoints: 8
   coord_clamp: 32.0
   num_frequencies: 8
   head_hidden_blocks: 2

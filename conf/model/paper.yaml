@@ -1,10 +1,10 @@
 # The paper-size model (d = 256, 4 decoder blocks, 8 heads; reference reward encoder and selector).
 # Use with features=paper vocab=paper data=paper on GPUs.
-# Sizes that must agree between parts (decoder d_cond / d_context, selector d_context / d_bev / BEV extent,
-# perception input shapes) are derived from the reward encoder, the perception and conf/features.
+# Sizes that must agree between parts (decoder d_cond / d_context / num_waypoints, selector d_context / d_bev /
+# num_waypoints / BEV extent, perception input shapes and poses) are derived from the reward encoder, the
+# perception and conf/features.
 perception:
   bev_classes: 7
-  num_poses: 8
   stage_channels:
   - 64
   - 128
@@ -44,7 +44,6 @@ decoder:
   ffn_mult: 4
   agent_dropout: 0.1
   d_time: 256
-  num_waypoints: 8
   pose_dim: 4
   pose_frequencies: 16
   pose_scale: 6.283185307179586
@@ -55,7 +54,6 @@ selector:
   heads: 16
   ffn_mult: 4
   dropout: 0.2
-  num_waypoints: 8
   coord_clamp: 32.0
   num_frequencies: 8
   head_hidden_blocks: 2

@@ -24,6 +24,7 @@ STEPS = ("collision_step", "ttc_step")
 ARRAYS = ("ttc_time", "ego_area")
 METRICS = BINARY + TERNARY + CONTINUOUS + STEPS + ARRAYS
 TTC_TIME_RESOLUTION = 0.1  # s; the TTC projection offsets are multiples of it
+TTC_TIME_MAX = np.iinfo(np.uint8).max * TTC_TIME_RESOLUTION  # s, the largest ttc_time its uint8 holds
 
 
 def label_specs(num_vocab: int) -> dict[str, tuple[tuple[int, ...], np.dtype]]:

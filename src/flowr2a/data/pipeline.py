@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from flowr2a.data.config import DataConfig, ShardSpec
 from flowr2a.data.features import FeatureConfig, feature_specs
-from flowr2a.data.label_schema import TTC_TIME_RESOLUTION, label_specs
+from flowr2a.data.label_schema import TTC_TIME_MAX, label_specs
 from flowr2a.data.labeling import IDENTIFIER_DTYPES, LabelJob, label_log
 from flowr2a.data.shard_writer import ShardWriter
 from flowr2a.data.store import (
@@ -94,10 +94,10 @@ def validate_job(job: LabelJob) -> None:
             "object steps (the TTC-time projection runs past the 4 s horizon)"
         )
     cap = job.label_scorer.ttc_time_horizon
-    if cap > 255 * TTC_TIME_RESOLUTION:
+    if cap > TTC_TIME_MAX:
         raise ValueError(
             f"sim.ttc_time_horizon={cap}: the store keeps ttc_time in uint8 tenths of a second, at most "
-            f"{255 * TTC_TIME_RESOLUTION:.1f} s"
+            f"{TTC_TIME_MAX:.1f} s"
         )
     frames = job.world.log.frames_per_log
     if frames > np.iinfo(IDENTIFIER_DTYPES["frame_index"]).max + 1:

@@ -17,7 +17,7 @@ import numpy as np
 
 from flowr2a.data.config import ShardSpec
 from flowr2a.data.labeling import SCENE_PREFIX
-from flowr2a.data.store_files import StoreError, exclusive, file_record, write_json, write_npz
+from flowr2a.data.store_files import StoreError, exclusive, file_record, open_npz, write_json, write_npz
 
 
 class ShardWriter:
@@ -86,13 +86,7 @@ class ShardWriter:
 
 
 def _open_chunk(path: Path):
-    try:
-        return np.load(path, allow_pickle=False)
-    except (OSError, ValueError, EOFError) as error:
-        raise StoreError(
-            f"{path} is unreadable (truncated or corrupted): {error}; delete it and rerun the same command "
-            "to relabel that log"
-        ) from error
+    return open_npz(path, "; delete it and rerun the same command to relabel that log")
 
 
 def _num_scenes(path: Path) -> int:

@@ -60,10 +60,6 @@ def write_atomically(path: Path, write: Callable[[object], None]) -> None:
         raise
 
 
-def write_npy(path: Path, array: np.ndarray) -> None:
-    write_atomically(path, lambda f: np.save(f, np.ascontiguousarray(array), allow_pickle=False))
-
-
 def write_npz(
     path: Path, arrays: dict[str, np.ndarray] | Iterable[tuple[str, np.ndarray]], compress: bool = False
 ) -> None:
@@ -97,13 +93,13 @@ def read_json(path: Path, what: str) -> dict:
         raise StoreError(f"{what} {path} is not valid JSON (truncated or corrupted): {error}") from error
 
 
-def load_npz(path: Path) -> dict[str, np.ndarray]:
-    """Every member of an .npz, or a StoreError naming the file if it is unreadable."""
+def open_npz(path: Path, remedy: str = "") -> np.lib.npyio.NpzFile:
+    """An .npz opened lazily (members are read on access), or a StoreError naming the file if it is
+    unreadable; `remedy` is appended to the message."""
     try:
-        with np.load(path, allow_pickle=False) as data:
-            return {key: data[key] for key in data.files}
+        return np.load(path, allow_pickle=False)
     except (OSError, ValueError, zipfile.BadZipFile, EOFError) as error:
-        raise StoreError(f"{path} is unreadable (truncated or corrupted): {error}") from error
+        raise StoreError(f"{path} is unreadable (truncated or corrupted): {error}{remedy}") from error
 
 
 def file_record(path: Path) -> dict:

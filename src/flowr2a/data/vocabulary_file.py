@@ -9,13 +9,11 @@ from __future__ import annotations
 
 import hashlib
 import json
-import os
-import uuid
-from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from flowr2a.data.store_files import write_atomically
 from flowr2a.data.vocabulary import NUM_POSES, gtrs_view
 
 
@@ -26,19 +24,6 @@ def sidecar_path(path: str | Path) -> Path:
 
 def _array_sha256(vocab: np.ndarray) -> str:
     return hashlib.sha256(np.ascontiguousarray(vocab).tobytes()).hexdigest()
-
-
-def _atomic_write(path: Path, write: Callable[[object], None]) -> None:
-    """Write through a temporary file in the same folder, then rename: readers never see half a file.
-    (Not mkstemp: its 0600 mode would outlive the rename; this one follows the umask like any file.)"""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.{uuid.uuid4().hex[:8]}.tmp")
-    try:
-        with open(tmp, "xb") as f:
-            write(f)
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def save_vocabulary(
@@ -54,7 +39,7 @@ def save_vocabulary(
     a builder that checks for the .npy (pipeline.ensure_vocabulary) simply rebuilds over. When an existing
     pair is overwritten with a different array, such a kill leaves the new sidecar beside the old .npy,
     which the sidecar's sha256 rejects (ValueError), never a silently mismatched pair. A SIGKILL mid-write
-    can leave a hidden `.<name>.<pid>.<hex>.tmp` file behind; nothing reads it.
+    can leave a hidden `.<name>.tmp<pid>` file behind; nothing reads it.
     """
     path = Path(path)
     vocab = np.ascontiguousarray(vocab, dtype=np.float32)
@@ -68,8 +53,8 @@ def save_vocabulary(
     }
     if config is not None:
         meta["config"] = config
-    _atomic_write(sidecar_path(path), lambda f: f.write((json.dumps(meta, indent=2) + "\n").encode()))
-    _atomic_write(path, lambda f: np.save(f, vocab, allow_pickle=False))  # last: its existence = complete
+    write_atomically(sidecar_path(path), lambda f: f.write((json.dumps(meta, indent=2) + "\n").encode()))
+    write_atomically(path, lambda f: np.save(f, vocab, allow_pickle=False))  # last: its existence = complete
 
 
 def read_sidecar(path: str | Path) -> dict:

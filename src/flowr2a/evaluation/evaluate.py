@@ -29,7 +29,6 @@ def evaluate_planner(
     sampling: SamplingConfig,
     cfg: EvaluationConfig,
     scorer: ScorerConfig,
-    batch_size: int,
     seed: int,
     pool: ScenePool | None = None,
 ) -> dict[str, float]:
@@ -39,7 +38,7 @@ def evaluate_planner(
     pool = pool or ScenePool(1)
     model.eval()
     records = []
-    loader = dataset.loader(batch_size, shuffle=False)
+    loader = dataset.loader(cfg.batch_size, shuffle=False)
     for batch in tqdm(loader, desc="evaluate", unit="batch"):
         features = model.encode_scene(batch)
         proposals, scores = model.propose(features, sampling, generator)  # (B, N, 8, 3), (B, N)

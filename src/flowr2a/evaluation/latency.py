@@ -10,9 +10,8 @@ import time
 
 import torch
 
-from flowr2a.flow.sampler import SamplingConfig, guided_decoder_fn, sample
+from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.flowr2a import FlowR2A
-from flowr2a.models.selector import final_score
 
 COMPONENTS = ("perception", "reward_encoder", "denoising", "selector")
 
@@ -25,23 +24,16 @@ def _timed(fn):
 
 @torch.no_grad()
 def latency_breakdown(model: FlowR2A, batch: dict[str, torch.Tensor], sampling: SamplingConfig) -> dict:
-    """Seconds per component (and `total`) to plan the scenes of `batch` (one scene: a latency)."""
+    """Seconds per component (and `total`) to plan the scenes of `batch` (one scene: a latency); the
+    steps of `FlowR2A.propose`, timed one by one."""
     out = {}
     out["perception"], features = _timed(lambda: model.encode_scene(batch))
     target, t_init = sampling.draw_controls(features.anchor.shape[0])  # (B, N) each
-    rewards, keep = model.guided_rewards(target, sampling.guided_rewards)
-    out["reward_encoder"], (cond_high, cond_null) = _timed(
-        lambda: (model.reward_encoder(rewards, keep), model.reward_encoder(rewards, torch.ones_like(keep)))
+    out["reward_encoder"], conditions = _timed(
+        lambda: model.guidance_conditions(target, sampling.guided_rewards)
     )
-    decoder_fn = guided_decoder_fn(model.decoder, cond_high, cond_null, features.context, features.agents)
-    anchor = model.cfg.codec.encode(features.anchor)  # (B, 8, 4)
-    out["denoising"], z = _timed(
-        lambda: sample(decoder_fn, anchor, t_init, sampling.num_steps, sampling.cfg_scale)
-    )
-    proposals = model.cfg.codec.decode(z)  # (B, N, 8, 3)
-    out["selector"], _ = _timed(
-        lambda: final_score(model.score_trajectories(features, proposals), model.cfg.selector.score_weights)
-    )
+    out["denoising"], proposals = _timed(lambda: model.denoise(features, conditions, t_init, sampling))
+    out["selector"], _ = _timed(lambda: model.selection_scores(features, proposals))
     out["total"] = sum(out[c] for c in COMPONENTS)
     return out
 

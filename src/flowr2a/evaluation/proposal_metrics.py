@@ -16,6 +16,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from flowr2a.data.config import SPLITS
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.result import ScoreResult
 from flowr2a.sim.scorer import score
@@ -29,10 +30,17 @@ QUALITY_METRICS = ("pdms", "epdms", "ep", "ttc")  # Table 3: per proposal count,
 
 @dataclass(frozen=True)
 class EvaluationConfig:
+    split: str = "test"
+    batch_size: int = 16  # scenes planned per batch
     proposal_counts: tuple[int, ...] = (1, 4)  # selection among the first k proposals, besides all of them
     latency_scenes: int = 8  # one-scene batches timed per component (Table 7); 0: no latency record
 
     def __post_init__(self):
+        if self.split not in SPLITS or self.batch_size < 1:
+            raise ValueError(
+                f"evaluation.split={self.split!r} (allowed: {list(SPLITS)}), "
+                f"evaluation.batch_size={self.batch_size} (>= 1)"
+            )
         if any(k < 1 for k in self.proposal_counts):
             raise ValueError(f"evaluation.proposal_counts={list(self.proposal_counts)}: each must be >= 1")
         if self.latency_scenes < 0:

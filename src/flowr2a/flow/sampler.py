@@ -31,7 +31,7 @@ from dataclasses import dataclass
 import torch
 from torch import Tensor
 
-from flowr2a.flow.path import velocity_from_x
+from flowr2a.flow.path import interpolate, velocity_from_x
 
 # decoder_fn(z (B, M, 8, 4), t (B, M), with_null) -> x_pred (B, M, 8, 4); M = 2N if with_null else N.
 DecoderFn = Callable[[Tensor, Tensor, bool], Tensor]
@@ -115,8 +115,7 @@ def sample(
 
     # 1. Anchored start: the forward process applied to the anchor at each proposal's own t_init.
     eps = torch.randn((B, N, *anchor.shape[1:]), generator=generator, dtype=anchor.dtype).to(anchor.device)
-    t4 = t_init[..., None, None]  # (B, N, 1, 1)
-    z = t4 * anchor[:, None] + (1 - t4) * eps  # (B, N, 8, 4)
+    z = interpolate(anchor[:, None], eps, t_init)  # (B, N, 8, 4)
 
     # 2. Euler steps on the shared grid; proposal p is active on steps k >= K - n_p.
     first_step = num_steps - num_euler_steps(t_init, num_steps).to(anchor.device)  # (B, N)

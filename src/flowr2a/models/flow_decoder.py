@@ -51,11 +51,6 @@ class FlowDecoderConfig:
         if not 0.0 <= self.agent_dropout < 1.0:
             raise ValueError(f"agent_dropout={self.agent_dropout} must be in [0, 1)")
 
-    @classmethod
-    def paper(cls) -> FlowDecoderConfig:
-        """The reference sizes: d = 256, FFN 1024, 8 heads, 4 blocks, 256-d time, reward and scene features."""
-        return cls(d_model=256, num_blocks=4, num_heads=8, ffn_mult=4, d_time=256, d_cond=256, d_context=256)
-
 
 def sinusoidal_embedding(values: Tensor, dim: int, max_period: float = 10000.0) -> Tensor:
     """(...) -> (..., dim): [sin(v f_i), cos(v f_i)] with f_i = max_period^(-i / (dim / 2)), i < dim / 2."""

@@ -34,7 +34,9 @@ class FlowR2AConfig:
     selector: SelectorConfig = field(default_factory=SelectorConfig)
     codec: TrajectoryCodec = field(default_factory=TrajectoryCodec)
     flow_min_denominator: float = 0.05  # the 1 - t clip of the velocity conversion, in the loss only
-    ttc_time_cap: float = 1.5  # s: the simulator's ttc_time cap (conf: sim.ttc_time_horizon); r_high asks for it
+    ttc_time_cap: float = (
+        1.5  # s: the simulator's ttc_time cap (conf: sim.ttc_time_horizon); r_high asks for it
+    )
 
     @classmethod
     def from_dict(cls, data: dict | None, features: FeatureConfig) -> FlowR2AConfig:
@@ -50,12 +52,16 @@ class FlowR2AConfig:
             cfg,
             perception=perception,
             decoder=dataclasses.replace(
-                cfg.decoder, d_cond=cfg.reward_encoder.cond_dim, d_context=perception.d_model
+                cfg.decoder,
+                d_cond=cfg.reward_encoder.cond_dim,
+                d_context=perception.d_model,
+                num_waypoints=perception.num_poses,
             ),
             selector=dataclasses.replace(
                 cfg.selector,
                 d_context=perception.d_model,
                 d_bev=d_bev,
+                num_waypoints=perception.num_poses,
                 x_range=grid.x_range,
                 y_range=grid.y_range,
             ),
@@ -64,7 +70,8 @@ class FlowR2AConfig:
 
 # PerceptionConfig fields that come from the dataset's features (shapes, agent count and range).
 _FEATURE_DERIVED = (
-    "in_channels", "input_shape", "ego_status_dim", "bev_shape", "num_agents", "agent_x_range", "agent_y_range",
+    "in_channels", "input_shape", "ego_status_dim", "bev_shape", "num_agents", "num_poses", "agent_x_range",
+    "agent_y_range",
 )  # fmt: skip
 
 
@@ -119,23 +126,48 @@ class FlowR2A(nn.Module):
         keep = [name for name in self.reward_encoder.names if name in guided]
         return values, self.reward_encoder.null_mask_for(keep, shape).to(target_score.device)
 
-    @torch.no_grad()
-    def propose(
-        self, features: SceneFeatures, sampling: SamplingConfig, generator: torch.Generator | None = None
-    ) -> tuple[Tensor, Tensor]:
-        """N proposals (B, N, 8, 3) from the anchor under reward guidance, and their selector scores (B, N)."""
-        batch_size = features.anchor.shape[0]
-        target_score, t_init = sampling.draw_controls(batch_size, generator)  # (B, N) each
-        rewards, keep_mask = self.guided_rewards(
-            target_score.to(features.anchor.device), sampling.guided_rewards
+    def guidance_conditions(self, target_score: Tensor, guided: tuple[str, ...]) -> tuple[Tensor, Tensor]:
+        """The reward encoder's r_high and null conditions (B, N, C) each, for (B, N) target scores."""
+        rewards, keep_mask = self.guided_rewards(target_score, guided)
+        return self.reward_encoder(rewards, keep_mask), self.reward_encoder(
+            rewards, torch.ones_like(keep_mask)
         )
-        cond_high = self.reward_encoder(rewards, keep_mask)  # (B, N, C)
-        cond_null = self.reward_encoder(rewards, torch.ones_like(keep_mask))
-        decoder_fn = guided_decoder_fn(self.decoder, cond_high, cond_null, features.context, features.agents)
+
+    def denoise(
+        self,
+        features: SceneFeatures,
+        conditions: tuple[Tensor, Tensor],
+        t_init: Tensor,
+        sampling: SamplingConfig,
+        generator: torch.Generator | None = None,
+    ) -> Tensor:
+        """Guided anchored Euler sampling: (B, N) t_init -> proposals (B, N, 8, 3) in the ego frame."""
+        decoder_fn = guided_decoder_fn(self.decoder, *conditions, features.context, features.agents)
         anchor = self.cfg.codec.encode(features.anchor)  # (B, 8, 4)
         z = sample(
             decoder_fn, anchor, t_init.to(anchor.device), sampling.num_steps, sampling.cfg_scale, generator
         )
-        proposals = self.cfg.codec.decode(z)  # (B, N, 8, 3)
-        scores = final_score(self.score_trajectories(features, proposals), self.cfg.selector.score_weights)
-        return proposals, scores
+        return self.cfg.codec.decode(z)  # (B, N, 8, 3)
+
+    def selection_scores(self, features: SceneFeatures, proposals: Tensor) -> Tensor:
+        """The selector's final score (B, N) of each proposal (the pick is its argmax)."""
+        return final_score(self.score_trajectories(features, proposals), self.cfg.selector.score_weights)
+
+    @torch.no_grad()
+    def sample_proposals(
+        self, features: SceneFeatures, sampling: SamplingConfig, generator: torch.Generator | None = None
+    ) -> Tensor:
+        """N proposals (B, N, 8, 3) from the anchor under reward guidance, each with its own r_high, t_init."""
+        target_score, t_init = sampling.draw_controls(features.anchor.shape[0], generator)  # (B, N) each
+        conditions = self.guidance_conditions(
+            target_score.to(features.anchor.device), sampling.guided_rewards
+        )
+        return self.denoise(features, conditions, t_init, sampling, generator)
+
+    @torch.no_grad()
+    def propose(
+        self, features: SceneFeatures, sampling: SamplingConfig, generator: torch.Generator | None = None
+    ) -> tuple[Tensor, Tensor]:
+        """N proposals (B, N, 8, 3) and their selector scores (B, N)."""
+        proposals = self.sample_proposals(features, sampling, generator)
+        return proposals, self.selection_scores(features, proposals)

@@ -19,13 +19,12 @@ feature map here keeps that layout and covers the same metric area as the input 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
-from flowr2a.config_utils import from_dict
 from flowr2a.data.features import FeatureConfig, feature_specs
 from flowr2a.world.scene import DrivingCommand
 
@@ -82,11 +81,6 @@ class PerceptionConfig:
                 raise ValueError(f"{where}.{name}={[low, high]} must have low < high (m)")
 
     @classmethod
-    def from_dict(cls, data: dict | None) -> PerceptionConfig:
-        """Build from a plain (Hydra) mapping; unknown keys and bad values are errors that name them."""
-        return from_dict(cls, data, "perception")
-
-    @classmethod
     def from_features(cls, features: FeatureConfig, **overrides) -> PerceptionConfig:
         """Shapes, agent count and agent range taken from the dataset's FeatureConfig; `overrides` for the rest."""
         specs = feature_specs(features)
@@ -102,20 +96,6 @@ class PerceptionConfig:
             agent_y_range=features.targets.agent_y_range,
         )
         return cls(**{**shapes, **overrides})
-
-    @classmethod
-    def paper(cls, features: FeatureConfig | None = None) -> PerceptionConfig:
-        """The paper's sizes (Transfuser: d 256, 3 layers, 8 heads, FFN 1024, 64-channel upscaled BEV)."""
-        base = cls.from_features(features) if features is not None else cls()
-        return replace(
-            base,
-            stage_channels=(64, 128, 256, 512),
-            bev_channels=64,
-            d_model=256,
-            num_layers=3,
-            num_heads=8,
-            ffn_dim=1024,
-        )
 
 
 @dataclass

@@ -58,11 +58,6 @@ class SelectorConfig:
                 raise ValueError(f"{name}={(lo, hi)} must be (min, max) with min < max")
         _check_weights(self.score_weights)
 
-    @classmethod
-    def paper(cls) -> SelectorConfig:
-        """The reference sizes: d = 512, 16 heads, FFN 2048, dropout 0.2, 256-d scene and BEV features."""
-        return cls(d_model=512, d_context=256, d_bev=256, heads=16, dropout=0.2, stage2_heads=True)
-
 
 def _check_weights(weights: dict[str, float]) -> None:
     unknown = set(weights) - set(WEIGHTED)

@@ -119,7 +119,7 @@ class FlowR2AModule(L.LightningModule):
     def stage2_losses(self, batch: dict[str, torch.Tensor], split: str) -> dict[str, torch.Tensor]:
         with torch.no_grad():  # the frozen parts give the selector its inputs and the proposals
             features = self.model.encode_scene(batch)
-            proposals, _ = self.model.propose(features, self.stage2_sampling)  # (B, N, 8, 3)
+            proposals = self.model.sample_proposals(features, self.stage2_sampling)  # (B, N, 8, 3)
         trajectories = torch.cat([proposals, batch["selector/trajectory"]], dim=1)  # (B, N + V2, 8, 3)
         data = self.trainer.datamodule
         scenes = data.scenes(split, batch["scene_index"])
