@@ -1,6 +1,9 @@
-"""Evaluate a trained FlowR2A checkpoint on a split with the inference knobs of this command line.
+"""Evaluate a trained checkpoint on a split with the inference knobs of this command line (untracked: for a
+tracked re-evaluation, run train.py with the same training config: it reuses the trained checkpoint).
 
-python evaluate.py checkpoint=outputs/train/<run>/checkpoints/last.ckpt sampling.cfg_scale=3
+python evaluate.py checkpoint=outputs/runs/<run>/checkpoints/last.ckpt sampling.cfg_scale=3
+python evaluate.py checkpoint=<hydra_mdp run>/checkpoints/last.ckpt model=hydra_mdp evaluation.split=val \
+    model.inference_weights.ep_v1=3
 """
 
 from __future__ import annotations
@@ -12,20 +15,23 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from flowr2a.config_utils import plain
 from flowr2a.evaluation.evaluate import evaluate_planner, results_table
-from flowr2a.training.flowr2a_module import FlowR2AModule
-from train import build_data, plain
+from flowr2a.training.planners import PLANNER_CLASSES, planner_kind
+from train import build_data, load_trained
 
 
-def load_checkpoint(cfg: DictConfig) -> FlowR2AModule:
-    """The checkpoint's module, refused if it was trained with another reward variant, features or vocabulary."""
+def load_checkpoint(cfg: DictConfig):
+    """The checkpoint's module (of `model.kind`) with this command line's inference knobs, refused if it was
+    trained with another reward variant (FlowR2A), features or vocabulary."""
     if not cfg.checkpoint:
         raise ValueError("checkpoint=<path to a .ckpt> is required")
     path = Path(hydra.utils.to_absolute_path(cfg.checkpoint))
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
-    module = FlowR2AModule.load_from_checkpoint(path, map_location="cpu")
-    for key in ("reward", "features", "vocab"):
+    kind = planner_kind(cfg)
+    module = load_trained(PLANNER_CLASSES[kind], path, cfg)
+    for key in ("reward", "features", "vocab") if kind == "flowr2a" else ("features", "vocab"):
         trained, given = module.hparams[key], plain(cfg, key)
         if trained != given:
             raise ValueError(
@@ -50,7 +56,7 @@ def main(cfg: DictConfig) -> float:
         data.scene_pool,
     )  # fmt: skip
     data.scene_pool.close()
-    print(results_table(metrics))
+    print(results_table(metrics, planner_kind(cfg)))
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     record = {"config": OmegaConf.to_container(cfg, resolve=True), "metrics": metrics}
     (run_dir / "metrics.json").write_text(json.dumps(record, indent=2))

@@ -1,35 +1,45 @@
-"""Train and evaluate FlowR2A on the dense action-reward dataset (the data is labeled first if missing).
+"""Train and evaluate a planner on the dense action-reward dataset (the data is labeled first if missing),
+tracked in the run store.
 
-python train.py                                        # the main job on the embedded default
+python train.py                                        # FlowR2A, the main job on the embedded default
 python train.py -m reward=per_timestep sigma=0,0.02,0.05
+python train.py -m grid=table4                         # a named ablation grid (conf/grid/)
+python train.py model=transfuser                       # a baseline planner
 python train.py trainer=gpu model=paper features=paper vocab=paper data=paper
+
+Each run gets its own folder under `tracking.root` with its record (`run.json`). A run whose whole config
+matches a finished run is skipped; one that changes only inference knobs re-evaluates the checkpoint of the
+model already trained with its training fingerprint; a model whose training was cut off resumes from the
+last checkpoint (`conf/config.yaml`, `tracking:`).
 """
 
 from __future__ import annotations
 
-import json
+import shutil
+import time
 from pathlib import Path
 
 import hydra
 import lightning as L
 import torch
 from hydra.core.hydra_config import HydraConfig
+from hydra.types import RunMode
 from lightning.pytorch.callbacks import ModelCheckpoint
-from omegaconf import DictConfig, OmegaConf
+from omegaconf import DictConfig
 
-from flowr2a.config_utils import from_dict
+from flowr2a.config_utils import from_dict, plain
 from flowr2a.data.config import SamplerConfig
 from flowr2a.data.pipeline import available_cores, job_from_config
 from flowr2a.evaluation.evaluate import evaluate_planner, results_table
 from flowr2a.evaluation.proposal_metrics import EvaluationConfig
 from flowr2a.flow.sampler import SamplingConfig
+from flowr2a.tracking import run_dirs  # noqa: F401  (registers the ${run_id:} resolver)
+from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
+from flowr2a.tracking.run_record import RunRecord
+from flowr2a.tracking.run_store import RunStore
 from flowr2a.training.datamodule import DenseRewardDataModule
-from flowr2a.training.flowr2a_module import FlowR2AModule
+from flowr2a.training.planners import check_overrides, planner_kind, planner_module
 from flowr2a.training.stages import StagesConfig
-
-
-def plain(cfg: DictConfig, key: str):
-    return OmegaConf.to_container(cfg[key], resolve=True)
 
 
 def build_data(cfg: DictConfig):
@@ -46,21 +56,16 @@ def build_data(cfg: DictConfig):
     return job, data, sampling, evaluation
 
 
-def build(cfg: DictConfig):
+def build(cfg: DictConfig, overrides: list[str] = ()):
     """Every config checked and every object built before any data is labeled or any step is taken."""
     if "max_epochs" in cfg.trainer:
         raise ValueError(
             f"trainer.max_epochs={cfg.trainer.max_epochs}: the epochs are stages.stage1_epochs and "
             "stages.stage2_epochs (the Trainer runs their sum)"
         )
+    check_overrides(planner_kind(cfg), list(overrides))
     job, data, sampling, evaluation = build_data(cfg)
-    module = FlowR2AModule(
-        **{key: plain(cfg, key) for key in ("model", "reward", "features", "vocab", "losses", "optim")},
-        sigma=float(cfg.sigma),
-        stages=plain(cfg, "stages"),
-        sampling=plain(cfg, "sampling"),
-    )
-    return job, module, data, sampling, evaluation
+    return job, planner_module(cfg), data, sampling, evaluation
 
 
 def logger_for(cfg: DictConfig, run_dir: Path):
@@ -72,32 +77,110 @@ def logger_for(cfg: DictConfig, run_dir: Path):
     raise ValueError(f"logger.kind={kind!r}; allowed: 'csv', 'tensorboard'")
 
 
-@hydra.main(version_base=None, config_path="conf", config_name="config")
-def main(cfg: DictConfig) -> float:
-    run_dir = Path(HydraConfig.get().runtime.output_dir)
-    L.seed_everything(int(cfg.seed), workers=True)  # the seed also draws the model's initial weights
-    job, module, data, sampling, evaluation = build(cfg)
-    with torch.random.fork_rng():  # a run that labels its data trains exactly like one that finds it
-        data.prepare_data()
+def fit(cfg, module, data, run_dir: Path, ckpt_path, callbacks) -> None:
     trainer = L.Trainer(
         **plain(cfg, "trainer"),
-        max_epochs=module.stages.total_epochs,
+        max_epochs=module.total_epochs,
         reload_dataloaders_every_n_epochs=1,  # each epoch's loaders carry the draws of its stage
         default_root_dir=run_dir,
         logger=logger_for(cfg, run_dir),
-        callbacks=[ModelCheckpoint(dirpath=run_dir / "checkpoints", save_last=True)],
+        callbacks=[ModelCheckpoint(dirpath=run_dir / "checkpoints", save_last=True), *callbacks],
     )
-    trainer.fit(module, datamodule=data, ckpt_path=cfg.resume)
-    metrics = evaluate_planner(
-        module.model, data.datasets[evaluation.split], sampling, evaluation, job.sim, int(cfg.seed),
-        data.scene_pool,
-    )
-    data.scene_pool.close()
-    table = results_table(metrics)
-    print(table)
-    record = {"config": OmegaConf.to_container(cfg, resolve=True), "metrics": metrics}
-    (run_dir / "metrics.json").write_text(json.dumps(record, indent=2))
-    return metrics["selected@all/pdms"]
+    trainer.fit(module, datamodule=data, ckpt_path=ckpt_path)
+    if trainer.interrupted or trainer.current_epoch < module.total_epochs:
+        raise RuntimeError(f"training stopped at epoch {trainer.current_epoch} of {module.total_epochs}")
+
+
+def load_trained(module_class, checkpoint: Path, cfg: DictConfig):
+    """A trained module with this config's inference knobs (a baseline's `model.inference_*`) applied."""
+    module = module_class.load_from_checkpoint(checkpoint, map_location="cpu")
+    if hasattr(module, "apply_inference_knobs"):
+        module.apply_inference_knobs(plain(cfg, "model"))
+    return module
+
+
+def train_or_reuse(cfg, module, data, store: RunStore, record: RunRecord, callbacks):
+    """The trained module: reused from a run with the same training fingerprint, or trained here
+    (resumed from a cut-off run's last checkpoint when there is one)."""
+    run_dir, tracking = record.path.parent, cfg.tracking
+    fp = record.data["training_fingerprint"]
+    reusable = store.trained_checkpoint(fp) if tracking.reuse_training and not cfg.resume else None
+    if reusable:
+        source, checkpoint = reusable
+        record.update(training={"status": "reused", "from_run": source["run_id"], "checkpoint": str(checkpoint),
+                                "done": True, "seconds": 0.0})  # fmt: skip
+        print(f"reusing the model of run {source['run_id']} (same training fingerprint {fp[:12]})")
+        data.setup("test")
+        return load_trained(type(module), checkpoint, cfg)
+    unfinished = store.unfinished_checkpoint(fp) if tracking.resume_unfinished and not cfg.resume else None
+    resume = cfg.resume or (str(unfinished[1]) if unfinished else None)
+    status = "resumed" if resume else "trained"
+    record.update(training={"status": status, "from_run": unfinished[0]["run_id"] if unfinished else None,
+                            "resumed_from": resume, "done": False})  # fmt: skip
+    start = time.perf_counter()
+    fit(cfg, module, data, run_dir, resume, callbacks)
+    record.update(training={**record.data["training"], "done": True, "seconds": time.perf_counter() - start,
+                            "checkpoint": str(run_dir / "checkpoints" / "last.ckpt")})  # fmt: skip
+    return module
+
+
+def _remove_unrecorded(run_dir: Path) -> None:
+    """Delete a run folder that holds only Hydra's files (never one with a run record)."""
+    if run_dir.is_dir() and not (run_dir / "run.json").exists():
+        shutil.rmtree(run_dir, ignore_errors=True)
+
+
+def run_tracked(cfg: DictConfig, run_dir: Path, overrides: list[str], callbacks=()) -> dict:
+    """One tracked run (train or reuse, then evaluate); returns its record. Bad input fails before the
+    record is made; anything that fails after it is recorded (`failed`, with the traceback) and re-raised."""
+    if cfg.threads:
+        torch.set_num_threads(int(cfg.threads))
+    L.seed_everything(int(cfg.seed), workers=True)  # the seed also draws the model's initial weights
+    try:
+        job, module, data, sampling, evaluation = build(cfg, overrides)
+        store = RunStore(Path(cfg.tracking.root).resolve())  # reads (and checks) every record first
+    except Exception:
+        _remove_unrecorded(run_dir)  # bad input leaves nothing behind, not even Hydra's folder
+        raise
+    fingerprints = {
+        "training_fingerprint": training_fingerprint(cfg),
+        "run_fingerprint": run_fingerprint(cfg),
+    }
+    done = store.done_run(fingerprints["run_fingerprint"]) if cfg.tracking.skip_done else None
+    if done:
+        print(f"skipped: run {done['run_id']} already did this ({done['dir']})")
+        _remove_unrecorded(run_dir)  # no second folder per skipped run
+        return done
+    record = RunRecord.create(run_dir, cfg, overrides, fingerprints)
+    try:
+        with torch.random.fork_rng():  # a run that labels its data trains exactly like one that finds it
+            data.prepare_data()
+        module = train_or_reuse(cfg, module, data, store, record, callbacks)
+        start = time.perf_counter()
+        metrics = evaluate_planner(
+            module.model, data.datasets[evaluation.split], sampling, evaluation, job.sim, int(cfg.seed),
+            data.scene_pool,
+        )  # fmt: skip
+        record.update(evaluation_seconds=time.perf_counter() - start)
+        print(results_table(metrics, planner_kind(cfg)))
+        record.finish(metrics)
+    except BaseException as error:
+        record.fail(error, "pruned" if type(error).__name__ == "TrialPruned" else "failed")
+        raise
+    finally:
+        data.scene_pool.close()
+    return record.data
+
+
+@hydra.main(version_base=None, config_path="conf", config_name="config")
+def main(cfg: DictConfig) -> float:
+    hydra_cfg = HydraConfig.get()
+    if cfg.tracking.grid and hydra_cfg.mode != RunMode.MULTIRUN:
+        raise ValueError(
+            f"grid={cfg.tracking.grid} is a multirun: python train.py -m grid={cfg.tracking.grid}"
+        )
+    record = run_tracked(cfg, Path(hydra_cfg.runtime.output_dir), list(hydra_cfg.overrides.task))
+    return record["metrics"]["selected@all/pdms"]
 
 
 if __name__ == "__main__":

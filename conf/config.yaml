@@ -10,14 +10,19 @@ defaults:
   - sampler: default
   - reward: per_timestep
   - model: default
-  - sampling: default
+  - sampling: default  # inference: proposals and selection at evaluation (not part of the trained model)
+  - sampling@stage2_sampling: default  # training: the proposals stage 2 trains the selector on
   - trainer: cpu
   - logger: csv
   - _self_
+  # After _self_, so that their values replace this file's defaults (the command line still wins):
+  - cell: null  # one named cell of an ablation table (conf/cell/), chosen by the grids
+  - grid: null  # a named Hydra multirun (conf/grid/): python train.py -m grid=table4
 seed: 0
 sigma: 0.05  # std of the Gaussian noise on the continuous rewards (EP, PDM score), training only
 batch_size: 16
 num_workers: 0  # DataLoader workers (0: in the training process)
+threads: null  # torch intra-op threads of the run (null: torch's default); 1 with a parallel launcher's jobs
 label_workers: null  # processes labeling missing data and scoring stage 2 / evaluation; null: every core
 resume: null  # a checkpoint path to continue from (e.g. <run>/checkpoints/last.ckpt)
 stages:  # one fit: stage-1 epochs, then stage-2 epochs (the Trainer runs their sum)
@@ -47,9 +52,16 @@ evaluation:
   batch_size: 16
   proposal_counts: [1, 4]
   latency_scenes: 8  # one-scene plans timed per component (Table 7) into the record; 0: none
+tracking:
+  root: outputs/runs  # the run store: one folder per run (on a cluster: storage every node sees)
+  skip_done: true  # a run whose whole config (training + inference) matches a finished run is skipped
+  resume_unfinished: true  # a model whose training was cut off resumes from that run's last checkpoint
+  reuse_training: true  # a run that changes only inference knobs re-evaluates the trained checkpoint
+  grid: null  # set by conf/grid/<name>.yaml: the grid this run belongs to
+  cell: null  # set by conf/cell/<name>.yaml: the ablation cell this run belongs to
 hydra:
   run:
-    dir: outputs/train/${now:%Y-%m-%d_%H-%M-%S_%f}
+    dir: ${tracking.root}/${run_id:}  # <UTC time to the microsecond>-<random>: distinct for runs started together
   sweep:
-    dir: outputs/train_multirun/${now:%Y-%m-%d_%H-%M-%S_%f}
-    subdir: ${hydra.job.num}
+    dir: ${tracking.root}/multirun/${now:%Y-%m-%d_%H-%M-%S}  # Hydra's multirun.yaml of each sweep
+    subdir: ${run_id:}  # the run store finds runs at any depth under tracking.root

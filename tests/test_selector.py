@@ -55,7 +55,7 @@ def test_head_shapes(stage2):
     if stage2:
         expected |= {"ttc_time": (B, P, 40), "ego_area": (B, P, 8, 2)}
     assert {k: tuple(v.shape) for k, v in out.items()} == expected
-    assert select(final_score(out, config.score_weights)).shape == (B,)
+    assert select(final_score(out, {"ep": 1.0, "ttc": 1.0, "hc": 1.0})).shape == (B,)
 
 
 def test_rejects_bad_trajectory_shape():

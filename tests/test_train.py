@@ -31,6 +31,8 @@ TINY = [
     "batch_size=4",
     "sampling.num_proposals=4",
     "sampling.num_steps=4",
+    "stage2_sampling.num_proposals=4",
+    "stage2_sampling.num_steps=4",
     "evaluation.batch_size=4",
 ]
 
@@ -77,6 +79,7 @@ def trained(tmp_path_factory):
         sys.executable,
         str(ROOT / "train.py"),
         f"data.root={root / 'data'}",
+        f"tracking.root={root / 'runs'}",
         f"hydra.run.dir={run_dir}",
         *TINY,
     ]
@@ -87,7 +90,8 @@ def trained(tmp_path_factory):
 
 def test_tiny_end_to_end_run_writes_finite_metrics(trained):
     _, run_dir = trained
-    record = json.loads((run_dir / "metrics.json").read_text())
+    record = json.loads((run_dir / "run.json").read_text())
+    assert record["status"] == "done" and record["training"]["status"] == "trained"
     metrics = record["metrics"]
     assert metrics["scenes"] == 4
     for key in ("selected@all/pdms", "selected@1/epdms", "anchor/pdms", "proposals/pdms_std", "oracle/pdms"):
@@ -106,6 +110,7 @@ def test_resume_continues_from_the_checkpoint_into_stage_2(trained):
     before = torch.load(checkpoint, weights_only=False)
     second = root / "second"
     command = [sys.executable, str(ROOT / "train.py"), f"data.root={root / 'data'}", *TINY, f"hydra.run.dir={second}",
+               f"tracking.root={root / 'runs'}",
                f"resume={checkpoint}", "stages.stage2_epochs=2", "sampling.num_proposals=1"]  # fmt: skip
     subprocess.run(command, cwd=ROOT, check=True, capture_output=True, timeout=600)
     after = torch.load(second / "checkpoints" / "last.ckpt", weights_only=False)

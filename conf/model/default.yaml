@@ -2,6 +2,7 @@
 # Sizes that must agree between parts (decoder d_cond / d_context / num_waypoints, selector d_context / d_bev /
 # num_waypoints / BEV extent, perception input shapes and poses) are derived from the reward encoder, the
 # perception and conf/features.
+kind: flowr2a  # the planner (flowr2a.training.planners): flowr2a | transfuser | hydra_mdp | diffusiondrive
 perception:
   bev_classes: 7
   stage_channels:
@@ -58,10 +59,6 @@ selector:
   head_hidden_blocks: 2
   stage2_heads: true  # the ttc_time and ego_area heads that stage 2 trains
   ttc_time_steps: 40
-  score_weights:
-    ep: 1.0
-    ttc: 1.0
-    hc: 1.0
 codec:
   x_offset: 1.2
   x_span: 56.9

@@ -7,3 +7,4 @@ s_max: 1.0
 t_min: 0.5
 t_max: 0.9
 guided_rewards: [nc, hc, pdm_score, ttc_time, ego_area]  # r_high's rewards; the variant's others are null
+score_weights: {ep: 1.0, ttc: 1.0, hc: 1.0}  # the selector's w_k of EP, TTC, HC (Table 9); inference only

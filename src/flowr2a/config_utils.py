@@ -11,6 +11,13 @@ import typing
 from typing import Any
 
 
+def plain(cfg, key: str):
+    """The resolved node `cfg[key]` of a Hydra / OmegaConf config as plain dicts and lists."""
+    from omegaconf import OmegaConf
+
+    return OmegaConf.to_container(cfg[key], resolve=True)
+
+
 def from_dict(cls: type, data: Any, path: str):
     """`cls(**data)` with nested dataclasses built recursively and lists turned into tuples."""
     if data is None:

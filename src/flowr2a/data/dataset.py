@@ -16,16 +16,20 @@ from flowr2a.data.store import SplitStore
 from flowr2a.data.vocabulary import gtrs_view
 
 # Batch keys say what a model may consume: `input/...` (what the planner sees), `target/...` (ground truth
-# for losses), `decoder/...` and `selector/...` (the drawn (a, r) pairs), `human/...` (the human's labels).
+# for losses), `decoder/...` and `selector/...` (the drawn (a, r) pairs), `human/...` (the human's labels),
+# and, only when asked for (`vocab_metrics`), `vocab/<metric>` (B, V): the labels of every vocabulary entry.
 INPUT_FIELDS = ("bev_input", "ego_status", "command")
 TARGET_FIELDS = ("bev_semantic", "agent_boxes", "agent_valid", "human_poses")
 DRAWS = ("decoder", "selector")
 
 
 class DenseRewardDataset(Dataset):
-    def __init__(self, split: SplitStore, vocab: np.ndarray, sampler: SamplerConfig):
+    def __init__(
+        self, split: SplitStore, vocab: np.ndarray, sampler: SamplerConfig, vocab_metrics: tuple[str, ...] = ()
+    ):
         self.split = split
         self.sampler = sampler
+        self.vocab_metrics = check_vocab_metrics(vocab_metrics)  # labels of the whole vocabulary per scene
         self.vocab_poses = np.ascontiguousarray(gtrs_view(vocab))  # (V, 8, 3) at 0.5 s; checks the shape
         stored = split.shards[0].arrays["vocab.density"].shape[1]
         if stored != len(vocab):
@@ -52,7 +56,16 @@ class DenseRewardDataset(Dataset):
                 batch[f"{prefix}/{metric}"] = _standard(self.vocab_labels(metric, scenes, entries))
         for metric in METRICS:
             batch[f"human/{metric}"] = _standard(decode(metric, self.split.gather(f"human.{metric}", scenes)))
+        for metric in self.vocab_metrics:
+            batch[f"vocab/{metric}"] = _standard(self.all_vocab_labels(metric, scenes))
         return batch
+
+    def all_vocab_labels(self, metric: str, scenes: np.ndarray) -> np.ndarray:
+        """Decoded labels (B, V, ...) of every vocabulary entry in `scenes` (B,), whole rows read at once."""
+        stored = self.split.gather(f"vocab.{metric}", scenes)  # (B, V, ...), binary: (B, ceil(V / 8)) bytes
+        if metric in BINARY:  # np.packbits order: entry 8k is the most significant bit of byte k
+            return np.unpackbits(stored, axis=-1, count=len(self.vocab_poses)).astype(np.float32)
+        return decode(metric, stored)
 
     def vocab_labels(self, metric: str, scenes: np.ndarray, entries: np.ndarray) -> np.ndarray:
         """Decoded labels (B, n, ...) of vocabulary entries `entries` (B, n) in `scenes` (B,)."""
@@ -72,6 +85,14 @@ class DenseRewardDataset(Dataset):
             collate_fn=_keep_batch,
             **kwargs,
         )
+
+
+def check_vocab_metrics(metrics) -> tuple[str, ...]:
+    metrics = tuple(metrics)
+    unknown = sorted(set(metrics) - set(METRICS))
+    if unknown:
+        raise ValueError(f"vocabulary labels {unknown} are not stored metrics; allowed: {list(METRICS)}")
+    return metrics
 
 
 class TensorBatchLoader(DataLoader):

@@ -6,6 +6,7 @@ from __future__ import annotations
 from itertools import islice, repeat
 
 import torch
+from torch import nn
 from tqdm import tqdm
 
 from flowr2a.data.dataset import DenseRewardDataset
@@ -24,7 +25,7 @@ from flowr2a.sim.scene_pool import ScenePool
 
 @torch.no_grad()
 def evaluate_planner(
-    model: FlowR2A,
+    model: FlowR2A | nn.Module,
     dataset: DenseRewardDataset,
     sampling: SamplingConfig,
     cfg: EvaluationConfig,
@@ -33,7 +34,10 @@ def evaluate_planner(
     pool: ScenePool | None = None,
 ) -> dict[str, float]:
     """Means over the split's scenes of `selected@k/...`, `proposals/...`, `oracle/...` and `anchor/...`,
-    and the per-component latency of planning one scene (`latency/<component>_ms`, medians)."""
+    and the per-component latency of planning one scene (`latency/<component>_ms`, medians).
+
+    `model`: FlowR2A or a baseline planner; any model with `encode_scene(batch)` and
+    `propose(features, sampling, generator)` (and, for its latency, FlowR2A's steps or `timed_plan`)."""
     generator = torch.Generator().manual_seed(seed)
     pool = pool or ScenePool(1)
     model.eval()
@@ -61,10 +65,15 @@ def scene_records(scene, proposals, scores, anchor, cfg: EvaluationConfig, score
     return scene_metrics(scene, proposals, scores, cfg, scorer), trajectory_metrics(scene, anchor, scorer)
 
 
-def results_table(metrics: dict[str, float]) -> str:
-    """Markdown: the selected trajectory (Table 1 / 2 columns) beside the imitation anchor."""
+PLANNER_NAMES = {"flowr2a": "FlowR2A", "transfuser": "Transfuser", "hydra_mdp": "Hydra-MDP",
+                 "diffusiondrive": "DiffusionDrive"}  # fmt: skip
+
+
+def results_table(metrics: dict[str, float], planner: str = "flowr2a") -> str:
+    """Markdown: the planner's selected trajectory (Table 1 / 2 columns) beside the imitation anchor."""
     columns = ("pdms", "epdms", "nc", "dac", "ddc", "tlc", "ep", "ttc", "lk", "hc", "c")
-    rows = [("FlowR2A (selected of all)", "selected@all/"), ("imitation anchor", "anchor/")]
+    name = PLANNER_NAMES.get(planner, planner)
+    rows = [(f"{name} (selected of all)", "selected@all/"), ("imitation anchor", "anchor/")]
     lines = [
         "| planner | " + " | ".join(c.upper() for c in columns) + " |",
         "|---" * (len(columns) + 1) + "|",

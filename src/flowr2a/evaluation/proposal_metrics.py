@@ -73,6 +73,7 @@ def scene_metrics(
         out[f"proposals/{m}_mean"] = float(values.mean())
         out[f"proposals/{m}_std"] = float(values.std())
         out[f"oracle/{m}"] = float(values.max())
+    out["proposals/count"] = float(n)  # selected@k exists for k < N only; with k >= N it is selected@all
     return out
 
 

@@ -26,12 +26,13 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
 
 from flowr2a.flow.path import interpolate, velocity_from_x
+from flowr2a.models.selector import check_weights
 
 # decoder_fn(z (B, M, 8, 4), t (B, M), with_null) -> x_pred (B, M, 8, 4); M = 2N if with_null else N.
 DecoderFn = Callable[[Tensor, Tensor, bool], Tensor]
@@ -51,6 +52,9 @@ class SamplingConfig:
     # r_high (paper, "Reward Subset for Classifier-Free Guidance"): the rewards the conditional branch asks
     # for; every other reward of the variant is null. Names the variant lacks are skipped.
     guided_rewards: tuple[str, ...] = ("nc", "hc", "pdm_score", "ttc_time", "ego_area")
+    # The selector's aggregation weights w_k of EP, TTC, HC (Table 9): they rank proposals, so they are an
+    # inference knob beside the sampling ones, not part of the trained model.
+    score_weights: dict[str, float] = field(default_factory=lambda: {"ep": 1.0, "ttc": 1.0, "hc": 1.0})
 
     def __post_init__(self):
         if self.num_steps < 1:
@@ -61,6 +65,7 @@ class SamplingConfig:
             raise ValueError(
                 f"sampling.t_min={self.t_min}, sampling.t_max={self.t_max}: need 0 <= t_min <= t_max <= 1"
             )
+        check_weights(self.score_weights)
         if not 0.0 <= self.s_min <= self.s_max <= 1.0:
             raise ValueError(
                 f"sampling.s_min={self.s_min}, sampling.s_max={self.s_max}: need 0 <= s_min <= s_max <= 1"

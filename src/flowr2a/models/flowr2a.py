@@ -21,7 +21,7 @@ from flowr2a.flow.path import flow_loss, interpolate
 from flowr2a.flow.sampler import SamplingConfig, guided_decoder_fn, sample
 from flowr2a.flow.trajectory_codec import TrajectoryCodec
 from flowr2a.models.flow_decoder import FlowDecoder, FlowDecoderConfig
-from flowr2a.models.perception import PerceptionConfig, PerceptionEncoder, SceneFeatures
+from flowr2a.models.perception import FEATURE_DERIVED, PerceptionConfig, PerceptionEncoder, SceneFeatures
 from flowr2a.models.reward_encoder import RewardEncoder, RewardEncoderConfig, RewardVariant
 from flowr2a.models.selector import ModeSelector, SelectorConfig, final_score
 
@@ -44,7 +44,7 @@ class FlowR2AConfig:
         cfg = from_dict(cls, data or {}, "model")
         perception = PerceptionConfig.from_features(
             features, **{f.name: getattr(cfg.perception, f.name) for f in dataclasses.fields(cfg.perception)
-                         if f.name not in _FEATURE_DERIVED}
+                         if f.name not in FEATURE_DERIVED}
         )  # fmt: skip
         grid = features.inputs.grid
         d_bev = perception.d_model + perception.bev_channels
@@ -66,13 +66,6 @@ class FlowR2AConfig:
                 y_range=grid.y_range,
             ),
         )
-
-
-# PerceptionConfig fields that come from the dataset's features (shapes, agent count and range).
-_FEATURE_DERIVED = (
-    "in_channels", "input_shape", "ego_status_dim", "bev_shape", "num_agents", "num_poses", "agent_x_range",
-    "agent_y_range",
-)  # fmt: skip
 
 
 class FlowR2A(nn.Module):
@@ -149,9 +142,10 @@ class FlowR2A(nn.Module):
         )
         return self.cfg.codec.decode(z)  # (B, N, 8, 3)
 
-    def selection_scores(self, features: SceneFeatures, proposals: Tensor) -> Tensor:
-        """The selector's final score (B, N) of each proposal (the pick is its argmax)."""
-        return final_score(self.score_trajectories(features, proposals), self.cfg.selector.score_weights)
+    def selection_scores(self, features: SceneFeatures, proposals: Tensor, weights: dict[str, float]) -> Tensor:
+        """The selector's final score (B, N) of each proposal under the aggregation `weights` (the pick is
+        its argmax); the weights are an inference knob (`sampling.score_weights`), not part of the model."""
+        return final_score(self.score_trajectories(features, proposals), weights)
 
     @torch.no_grad()
     def sample_proposals(
@@ -170,4 +164,4 @@ class FlowR2A(nn.Module):
     ) -> tuple[Tensor, Tensor]:
         """N proposals (B, N, 8, 3) and their selector scores (B, N)."""
         proposals = self.sample_proposals(features, sampling, generator)
-        return proposals, self.selection_scores(features, proposals)
+        return proposals, self.selection_scores(features, proposals, sampling.score_weights)

@@ -19,12 +19,13 @@ feature map here keeps that layout and covers the same metric area as the input 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
+from flowr2a.config_utils import from_dict
 from flowr2a.data.features import FeatureConfig, feature_specs
 from flowr2a.world.scene import DrivingCommand
 
@@ -96,6 +97,21 @@ class PerceptionConfig:
             agent_y_range=features.targets.agent_y_range,
         )
         return cls(**{**shapes, **overrides})
+
+    @classmethod
+    def from_model_config(cls, data: dict | None, features: FeatureConfig, where: str) -> PerceptionConfig:
+        """Strictly from a `model.perception` node (unknown keys name the allowed ones); the shapes the
+        dataset fixes (FEATURE_DERIVED) are then taken from `features`, whatever the node says."""
+        given = from_dict(cls, data or {}, where)
+        kept = {f.name: getattr(given, f.name) for f in fields(cls) if f.name not in FEATURE_DERIVED}
+        return cls.from_features(features, **kept)
+
+
+# PerceptionConfig fields that come from the dataset's features (shapes, agent count and range).
+FEATURE_DERIVED = (
+    "in_channels", "input_shape", "ego_status_dim", "bev_shape", "num_agents", "num_poses", "agent_x_range",
+    "agent_y_range",
+)  # fmt: skip
 
 
 @dataclass

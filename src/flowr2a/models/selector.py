@@ -20,7 +20,7 @@ row 0 at x_max (front), column 0 at y_max (left); the pixel convention of `flowr
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
@@ -48,7 +48,6 @@ class SelectorConfig:
     head_hidden_blocks: int = 2  # Linear + ReLU + LN blocks before each head's output layer
     stage2_heads: bool = False  # add the ttc_time and ego_area heads (stage 2)
     ttc_time_steps: int = 40
-    score_weights: dict[str, float] = field(default_factory=lambda: {"ep": 1.0, "ttc": 1.0, "hc": 1.0})
 
     def __post_init__(self):
         if self.d_model % self.heads:
@@ -56,10 +55,9 @@ class SelectorConfig:
         for name, (lo, hi) in (("x_range", self.x_range), ("y_range", self.y_range)):
             if not lo < hi:
                 raise ValueError(f"{name}={(lo, hi)} must be (min, max) with min < max")
-        _check_weights(self.score_weights)
 
 
-def _check_weights(weights: dict[str, float]) -> None:
+def check_weights(weights: dict[str, float]) -> None:
     unknown = set(weights) - set(WEIGHTED)
     if unknown:
         raise ValueError(f"score weights {sorted(unknown)} are not weighted metrics; allowed: {WEIGHTED}")
@@ -215,7 +213,7 @@ def final_score(predictions: dict[str, Tensor], weights: dict[str, float]) -> Te
     The paper sums; the reference code divides by sum_k w_k, which leaves the ranking unchanged. A metric
     missing from `weights` gets weight 0.
     """
-    _check_weights(weights)
+    check_weights(weights)
     gate = predictions["nc"].sigmoid() * predictions["dac"].sigmoid()  # (B, P)
     weighted = sum(w * predictions[k].sigmoid() for k, w in weights.items())
     return gate * weighted

@@ -5,7 +5,9 @@ Stage 2 (`flowr2a.training.stages`) reads other draws than stage 1: no decoder p
 `stage2_vocab_draws` vocabulary trajectories for the selector, over `stage2_scene_fraction` of the scenes.
 The loaders are rebuilt every epoch (Trainer(reload_dataloaders_every_n_epochs=1)) and pick the draws of
 the epoch's stage. The module's online labels read the scenes, the evaluation scorer and the scoring pool
-from here.
+from here. Baseline planners read, in their `setup`, the vocabulary (`vocabulary_poses`), the train split's
+human trajectories (`human_trajectories`) and ask for the labels of the whole vocabulary in every batch
+(`serve_vocab_labels`).
 """
 
 from __future__ import annotations
@@ -13,13 +15,14 @@ from __future__ import annotations
 import dataclasses
 
 import lightning as L
+import numpy as np
 from torch.utils.data import RandomSampler
 
 from flowr2a.data.config import SPLITS, SamplerConfig
-from flowr2a.data.dataset import DenseRewardDataset, TensorBatchLoader
+from flowr2a.data.dataset import DenseRewardDataset, TensorBatchLoader, check_vocab_metrics
 from flowr2a.data.labeling import LabelJob
 from flowr2a.data.pipeline import ensure_labeled, open_store_split
-from flowr2a.data.vocabulary import VocabConfig
+from flowr2a.data.vocabulary import VocabConfig, gtrs_view
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.scene_pool import ScenePool
 from flowr2a.training.stages import StagesConfig
@@ -51,6 +54,7 @@ class DenseRewardDataModule(L.LightningDataModule):
         self.batch_size, self.num_workers, self.label_workers = batch_size, num_workers, label_workers
         self.datasets: dict[str, DenseRewardDataset] = {}
         self.vocab = None
+        self.vocab_metrics: tuple[str, ...] = ()  # `vocab/<metric>` (B, V) in every batch (serve_vocab_labels)
         self.scene_pool = ScenePool(label_workers)  # scores stage 2's online labels
 
     def teardown(self, stage: str) -> None:
@@ -65,6 +69,20 @@ class DenseRewardDataModule(L.LightningDataModule):
         """The stored scenes of a batch's `scene_index` (B,)."""
         return [self.datasets[split].split.scene(int(i)) for i in scene_index]
 
+    def vocabulary_poses(self) -> np.ndarray:
+        """(V, 8, 3) float32: the vocabulary at 0.5 s, as the batches' trajectories (after `setup`)."""
+        return np.ascontiguousarray(gtrs_view(self.vocab), dtype=np.float32)
+
+    def human_trajectories(self, split: str = "train") -> np.ndarray:
+        """(N, 8, 3) float32: the human trajectory (`target/human_poses`) of every scene of `split`."""
+        return self.datasets[split].split.column("human_poses").astype(np.float32)
+
+    def serve_vocab_labels(self, metrics) -> None:
+        """From now on every batch also holds `vocab/<metric>` (B, V) for each of `metrics`."""
+        self.vocab_metrics = check_vocab_metrics(metrics)
+        for dataset in self.datasets.values():
+            dataset.vocab_metrics = self.vocab_metrics
+
     def prepare_data(self) -> None:
         # Lightning calls this on one process per node: labeling never runs twice at once on a machine.
         ensure_labeled(self.job, self.vocab_cfg, SPLITS, self.label_workers)
@@ -73,12 +91,12 @@ class DenseRewardDataModule(L.LightningDataModule):
         for split in SPLITS:
             if split not in self.datasets:
                 store, self.vocab = open_store_split(self.job, self.vocab_cfg, split)
-                self.datasets[split] = DenseRewardDataset(store, self.vocab, self.sampler)
+                self.datasets[split] = DenseRewardDataset(store, self.vocab, self.sampler, self.vocab_metrics)
 
     def _loader(self, split: str, shuffle: bool) -> TensorBatchLoader:
         dataset, order = self.datasets[split], None
         if self.trainer is not None and self.stages.stage_of(self.trainer.current_epoch) == 2:
-            dataset = DenseRewardDataset(dataset.split, self.vocab, self.stage2_sampler)
+            dataset = DenseRewardDataset(dataset.split, self.vocab, self.stage2_sampler, self.vocab_metrics)
             # Online labeling is stage 2's cost: an epoch labels a share of the scenes (training: a new
             # random share each epoch; validation: the same first scenes every epoch).
             count = max(1, round(self.stages.stage2_scene_fraction * len(dataset)))

@@ -99,6 +99,11 @@ class FlowR2AModule(L.LightningModule):
     def stage(self) -> int:
         return self.stages.stage_of(self.current_epoch)
 
+    @property
+    def total_epochs(self) -> int:
+        """The Trainer's max_epochs: stage 1 then stage 2."""
+        return self.stages.total_epochs
+
     # ----------------------------------------------------------------------------------- losses
     def stage1_losses(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
         features = self.model.encode_scene(batch)

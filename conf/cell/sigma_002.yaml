@@ -1,0 +1,7 @@
+# @package _global_
+# Table 4b: reward noise augmentation, sigma = 0.02 (per-timestep rewards).
+defaults:
+  - override /reward: per_timestep
+sigma: 0.02
+tracking:
+  cell: sigma_002

@@ -1,0 +1,137 @@
+"""Regenerate the paper's tables (Markdown + LaTeX) and figures (PNG) from the run store only.
+
+python report.py                                   # outputs/runs -> reports/paper (overwrites the report)
+python report.py --root /shared/runs --out reports/cluster -- data=paper vocab=paper model=paper
+python report.py --no-qualitative                  # tables and curves only (no checkpoint is loaded)
+
+Each table and figure is made of the finished runs of one named grid (conf/grid/), found by the run
+fingerprint each grid point must have, so a run counts wherever it came from and a missing one shows as
+`missing`. The overrides after `--` are those the grids were run with (the training config, e.g.
+data=paper); bookkeeping keys (tracking.root, data.root, workers) do not matter.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+sys.path.insert(0, str(ROOT))
+
+from flowr2a.reports import figures  # noqa: E402
+from flowr2a.reports.catalogue import PLANNERS, TABLES, param  # noqa: E402
+from flowr2a.reports.grid_points import grid_points  # noqa: E402
+from flowr2a.reports.results import GridResults  # noqa: E402
+from flowr2a.reports.tables import latex, markdown  # noqa: E402
+from flowr2a.tracking.run_store import RunStore  # noqa: E402
+
+FIGURES = (  # (file, grid, function, what it shows)
+    ("fig_reward_ablation.png", "reward_target", figures.reward_target,
+     "single-proposal PDMS versus the target score of r_high, per reward variant and noise scale"),
+    ("fig_cfg.png", "cfg", figures.cfg_scale, "PDMS, EP, TTC versus the CFG scale (single proposal)"),
+    ("fig_selector.png", "selector", figures.selector_effect, "PDMS, EP, TTC versus the proposals the selector scores"),
+    ("fig_sampling_space.png", "sampling_space", figures.sampling_space, "PDMS over the r_high x t_init ranges"),
+    ("fig_objective_balance.png", "objective_balance", figures.objective_balance, "EP / TTC trade-off by s_min"),
+    ("fig_topk.png", "proposal_quality", figures.topk_comparison, "each planner's pick among 1, 4, all proposals"),
+)  # fmt: skip
+
+
+def arguments(argv=None) -> argparse.Namespace:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    split = argv.index("--") if "--" in argv else len(argv)
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("--root", default="outputs/runs", help="the run store (tracking.root)")
+    parser.add_argument("--out", default="reports/paper")
+    parser.add_argument(
+        "--no-qualitative", action="store_true", help="skip the BEV figures (they load checkpoints)"
+    )
+    parser.add_argument("--scenes", default="0,40,80,120", help="test scene indices of the BEV figures")
+    args = parser.parse_args(argv[:split])
+    args.overrides = argv[split + 1 :]
+    return args
+
+
+def missing_line(results: GridResults) -> str:
+    missing = results.missing_runs()
+    if not missing:
+        return "all runs present"
+    shown = "; ".join(" ".join([*(f"{k}={v}" for k, v in p.params), f"seed={p.seed}"]) for p in missing[:3])
+    return f"{len(missing)} of {len(results.points)} runs missing ({shown}" + (
+        "; ...)" if len(missing) > 3 else ")"
+    )
+
+
+def qualitative(store: RunStore, base: list[str], out: Path, scenes: list[int]) -> list[tuple[str, str, str]]:
+    from flowr2a.reports.qualitative import qualitative_grid, sampling_space_grid
+
+    results = GridResults(store, grid_points("proposal_quality", base))
+    methods = {
+        PLANNERS[param(s, "model")]: r for s in results.settings() if (r := results.record(s, 0)) is not None
+    }
+    made = []
+    if methods:
+        qualitative_grid(methods, scenes, out / "fig_qualitative.png")
+        made.append(("fig_qualitative.png", "proposal_quality",
+                     f"BEV proposals of {', '.join(methods)} on test scenes {scenes}, coloured by PDMS; blue: selected"))  # fmt: skip
+    flowr2a = methods.get("FlowR2A")
+    if flowr2a:
+        sampling_space_grid(flowr2a, scenes[0], (0.8, 0.85, 0.9, 0.95, 1.0), (0.75, 0.8, 0.85, 0.9, 0.95),
+                            out / "fig_sampling_space_proposals.png")  # fmt: skip
+        made.append(("fig_sampling_space_proposals.png", "proposal_quality",
+                     f"FlowR2A's 64 proposals on test scene {scenes[0]} for fixed r_high (columns) x t_init (rows)"))  # fmt: skip
+    return made
+
+
+def index(entries: list[tuple[str, str, str, str]], args) -> str:
+    extra = (" " + " ".join(args.overrides)) if args.overrides else ""
+    report = f"python report.py --root {args.root} --out {args.out}" + (
+        f" -- {' '.join(args.overrides)}" if args.overrides else ""
+    )
+    lines = ["# Paper tables and figures", "", f"Regenerated from the run store `{args.root}` by `{report}`.",
+             "Each entry is made of the finished runs of one grid; run the grid first (it skips what is done).", "",
+             "| file | shows | runs from | status |", "|---|---|---|---|"]  # fmt: skip
+    for file, grid, shows, status in entries:
+        lines.append(f"| [{file}]({file}) | {shows} | `python train.py -m grid={grid}{extra}` | {status} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> None:
+    args = arguments(argv)
+    store = RunStore(Path(args.root))  # every record read and checked first; a corrupt one is an error
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    entries, cache = [], {}
+
+    def results_of(grid: str) -> GridResults:
+        if grid not in cache:
+            cache[grid] = GridResults(store, grid_points(grid, args.overrides))
+        return cache[grid]
+
+    for spec in TABLES:
+        results = results_of(spec.grid)
+        (out / f"{spec.name}.md").write_text(markdown(spec, results))
+        (out / f"{spec.name}.tex").write_text(latex(spec, results))
+        entries.append(
+            (
+                f"{spec.name}.md",
+                spec.grid,
+                spec.caption + f" ([LaTeX]({spec.name}.tex))",
+                missing_line(results),
+            )
+        )
+    for file, grid, draw, shows in FIGURES:
+        draw(results_of(grid), out / file)
+        entries.append((file, grid, shows, missing_line(results_of(grid))))
+    if not args.no_qualitative:
+        scenes = [int(s) for s in args.scenes.split(",")]
+        for file, grid, shows in qualitative(store, args.overrides, out, scenes):
+            entries.append((file, grid, shows, "seed 0 of each planner"))
+    (out / "README.md").write_text(index(entries, args))
+    print(f"{len(entries)} tables and figures -> {out} (from {len(store.records)} records)")
+
+
+if __name__ == "__main__":
+    main()

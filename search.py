@@ -1,0 +1,111 @@
+"""Run (or continue) an Optuna search defined in sweeps/<name>.yaml; every trial is a tracked run.
+
+python search.py cfg_sampling                       # 30 trials of CFG scale and sampling ranges, one training
+python search.py cfg_sampling --workers 2           # two worker processes on the same study
+python search.py kde_alpha                          # retrains per trial; bad trials pruned through Lightning
+python search.py steps_pareto                       # multi-objective: PDMS versus denoising steps
+python search.py cfg_sampling --storage postgresql://user@host/db   # many machines on one study
+python search.py cfg_sampling --export-only          # the report of the study as it stands
+python search.py cfg_sampling -- tracking.root=/shared/runs data.root=/shared/data   # overrides of every trial
+
+Re-running the command continues the study: finished trials are kept, the budget (`n_trials`) counts
+them, and trials of killed workers are re-run with their parameters. The best parameters, the trials table
+and Optuna's plots go to reports/sweeps/<name>/.
+"""
+
+from __future__ import annotations
+
+import argparse
+import multiprocessing
+import sys
+from pathlib import Path
+
+import torch
+
+ROOT = Path(__file__).resolve().parent
+sys.path.insert(0, str(ROOT))
+
+from flowr2a.data.pipeline import available_cores  # noqa: E402
+from flowr2a.search.definition import SWEEPS, available, load_definition  # noqa: E402
+from flowr2a.search.export import export_study  # noqa: E402
+from flowr2a.search.objective import compose_trial, make_objective  # noqa: E402
+from flowr2a.search.study import budget_used, default_storage, load_study, open_storage, run_worker  # noqa: E402
+
+
+def arguments(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("name", help=f"a search of sweeps/: {', '.join(available())}")
+    parser.add_argument("--workers", type=int, default=1, help="worker processes on this machine")
+    parser.add_argument(
+        "--trials", type=int, default=None, help="the study's total budget (default: n_trials)"
+    )
+    parser.add_argument(
+        "--storage", default=None, help="an Optuna RDB URL (default: SQLite in the run store)"
+    )
+    parser.add_argument("--report-dir", default=None, help="default: reports/sweeps/<name>")
+    parser.add_argument("--export-only", action="store_true")
+    parser.add_argument("--sweeps-dir", default=str(SWEEPS), help="where <name>.yaml is (default: sweeps/)")
+    argv = list(sys.argv[1:] if argv is None else argv)
+    split = argv.index("--") if "--" in argv else len(argv)
+    args = parser.parse_args(argv[:split])
+    args.overrides = argv[split + 1 :]  # Hydra overrides of every trial
+    if args.workers < 1 or (args.trials is not None and args.trials < 1):
+        parser.error(f"--workers={args.workers} and --trials={args.trials} must be >= 1")
+    return args
+
+
+def setup(args, worker_index: int = 0):
+    """The definition, the storage URL and the study, checked before any trial runs."""
+    definition = load_definition(args.name, Path(args.sweeps_dir))
+    extra = list(args.overrides)
+    root = Path(
+        compose_trial([*definition.overrides, *extra]).tracking.root
+    ).resolve()  # bad overrides fail here
+    url = args.storage or default_storage(definition, root)
+    study = load_study(definition, open_storage(url, definition), worker_index)
+    return definition, extra, root, url, study
+
+
+def worker(args, threads: int, index: int, ready=None) -> int:
+    torch.set_num_threads(threads)
+    definition, extra, root, _, study = setup(args, index)
+    if ready is not None:
+        ready.wait(
+            timeout=600
+        )  # all workers start their trials together, none races ahead while others import
+    budget = args.trials or definition.n_trials
+    lock = root / "sweeps" / f"{definition.name}.lock"
+    return run_worker(study, make_objective(definition, extra), budget, lock, definition.heartbeat_s / 2)
+
+
+def main(argv=None) -> None:
+    args = arguments(argv)
+    definition, _, _, url, study = setup(args)
+    budget = args.trials or definition.n_trials
+    print(f"study {definition.name} in {url}: {budget_used(study)} of {budget} trials used")
+    if not args.export_only:
+        threads = max(1, available_cores() // args.workers)
+        if args.workers > 1 and not study.get_trials(deepcopy=False):
+            args_first = argparse.Namespace(**{**vars(args), "trials": 1})
+            worker(args_first, threads, 0)  # the first trial alone: a model the others reuse is trained once
+        context = multiprocessing.get_context("spawn")
+        ready = context.Barrier(args.workers) if args.workers > 1 else None
+        others = [
+            context.Process(target=worker, args=(args, threads, i, ready)) for i in range(1, args.workers)
+        ]
+        for process in others:
+            process.start()
+        worker(args, threads, 0, ready)
+        for process in others:
+            process.join()
+        if any(p.exitcode for p in others):
+            raise SystemExit(f"a worker failed: exit codes {[p.exitcode for p in others]}")
+    out_dir = Path(args.report_dir) if args.report_dir else ROOT / "reports" / "sweeps" / definition.name
+    summary = export_study(load_study(definition, open_storage(url, definition)), definition, out_dir)
+    print(f"{summary['trials']} -> {out_dir}; best: {summary['best'][:3]}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,59 @@
+"""Transfuser, the imitation planner (method_details §4; paper Table 1's single-trajectory baseline).
+
+The shared perception encoder already is NAVSIM's TransfuserModel: BEV tokens + status token, the trajectory
+and agent queries through a transformer decoder, and its heads. Its trajectory head (an MLP, 8 poses,
+heading tanh * pi, trained with L1 to the human trajectory at `losses.perception.imitation`) is Transfuser's
+output, so this planner adds no module of its own: it is the perception encoder read as a planner, trained
+with the perception losses alone. Its one proposal is that trajectory; the "anchor" row of the evaluation
+is the same trajectory.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import torch
+from torch import Tensor, nn
+
+from flowr2a.config_utils import from_dict
+from flowr2a.data.features import FeatureConfig
+from flowr2a.flow.sampler import SamplingConfig
+from flowr2a.models.perception import PerceptionConfig, PerceptionEncoder, SceneFeatures
+
+
+@dataclass(frozen=True)
+class TransfuserConfig:
+    perception: PerceptionConfig = field(default_factory=PerceptionConfig)
+
+    @classmethod
+    def from_dict(cls, data: dict | None, features: FeatureConfig) -> TransfuserConfig:
+        data = dict(data or {})
+        perception = PerceptionConfig.from_model_config(
+            data.pop("perception", None), features, "model.perception"
+        )
+        from_dict(cls, data, "model")  # any other key is unknown
+        return cls(perception=perception)
+
+
+class Transfuser(nn.Module):
+    def __init__(self, cfg: TransfuserConfig):
+        super().__init__()
+        self.cfg = cfg
+        self.perception = PerceptionEncoder(cfg.perception)
+
+    def encode_scene(self, batch: dict[str, Tensor]) -> SceneFeatures:
+        return self.perception(batch["input/bev_input"], batch["input/ego_status"], batch["input/command"])
+
+    @torch.no_grad()
+    def propose(
+        self, features: SceneFeatures, sampling: SamplingConfig, generator: torch.Generator | None = None
+    ) -> tuple[Tensor, Tensor]:
+        """The one trajectory (B, 1, 8, 3) and a constant score (B, 1); `sampling` does not apply."""
+        trajectory = features.anchor[:, None]  # (B, 1, 8, 3)
+        return trajectory, torch.zeros(trajectory.shape[:2], device=trajectory.device)
+
+    @torch.no_grad()
+    def timed_plan(self, batch: dict[str, Tensor], sampling: SamplingConfig, step) -> None:
+        """The planning steps, each run through `step(name, fn)` (latency.py times them)."""
+        features = step("perception", lambda: self.encode_scene(batch))  # includes the trajectory head
+        step("selection", lambda: self.propose(features, sampling))

@@ -1,0 +1,64 @@
+"""Which grid each paper table is made of and how it is laid out (see reports/README.md for the commands)."""
+
+from __future__ import annotations
+
+from flowr2a.reports.tables import Column, TableSpec
+
+REWARD_CELLS = {"reward_score_only": "Score-only", "reward_sub_rewards": "+Sub-rewards",
+                "reward_per_timestep": "+Per-timestep"}  # fmt: skip
+SIGMA_CELLS = {"sigma_0": "σ=0", "sigma_002": "σ=0.02", "reward_per_timestep": "σ=0.05"}  # noqa: RUF001
+PLANNERS = {"default": "FlowR2A", "transfuser": "Transfuser", "hydra_mdp": "Hydra-MDP",
+            "diffusiondrive": "DiffusionDrive"}  # fmt: skip
+PROPOSALS = {"default": "N=60", "transfuser": "1", "hydra_mdp": "V", "diffusiondrive": "20"}
+
+V1 = tuple(Column(label, f"selected@all/{m}") for label, m in
+           (("NC", "nc_v1"), ("DAC", "dac"), ("TTC", "ttc_v1"), ("C", "c"), ("EP", "ep_v1"), ("PDMS", "pdms")))  # fmt: skip
+V2 = tuple(Column(f"{label} (v2)", f"selected@all/{m}") for label, m in
+           (("DDC", "ddc"), ("TLC", "tlc"), ("EP", "ep"), ("LK", "lk"), ("HC", "hc"), ("EPDMS", "epdms")))  # fmt: skip
+SINGLE = (
+    Column("EP", "selected@all/ep_v1"),
+    Column("TTC", "selected@all/ttc_v1"),
+    Column("PDMS", "selected@all/pdms"),
+)
+LATENCY = tuple(Column(f"{c} (ms)", f"latency/{k}_ms", 1.0) for c, k in
+                (("Perception", "perception"), ("Reward enc.", "reward_encoder"), ("Denoising", "denoising"),
+                 ("Selector", "selector"), ("Total", "total")))  # fmt: skip
+
+
+def param(params: tuple, key: str) -> str:
+    return dict(params)[key]
+
+
+def in_order(key: str, labels: dict):
+    order = list(labels)
+    return dict(keep=lambda p: param(p, key) in labels, order=lambda p: order.index(param(p, key)),
+                settings=lambda p: labels[param(p, key)])  # fmt: skip
+
+
+def planner_label(params: tuple) -> str:
+    model = param(params, "model")
+    return f"{PLANNERS.get(model, model)} ({PROPOSALS.get(model, '?')})"
+
+
+TABLES = (
+    TableSpec("table4a_reward_granularity", "Table 4a: reward condition granularity (single proposal)", "table4",
+              SINGLE, transpose=True, **in_order("cell", REWARD_CELLS)),
+    TableSpec("table4b_reward_noise", "Table 4b: reward noise augmentation (single proposal)", "table4",
+              SINGLE, transpose=True, **in_order("cell", SIGMA_CELLS)),
+    TableSpec("table1_planners", "Table 1: planners on the test split (proposals in brackets; v1 and v2 scores)",
+              "table1", (*V1, *V2), settings=planner_label, order=lambda p: list(PLANNERS).index(param(p, "model"))),
+    TableSpec("table3_proposal_quality", "Table 3: proposal quality, the pick among 1, 4 and all 64 proposals, "
+              "and mean / std over all proposals", "proposal_quality",
+              (*(Column(f"{m.upper()}@{k}", f"selected@{k}/{m}") for m in ("pdms", "ep", "ttc") for k in (1, 4, "all")),
+               Column("PDMS mean", "proposals/pdms_mean"), Column("PDMS std", "proposals/pdms_std")),
+              settings=planner_label, order=lambda p: list(PLANNERS).index(param(p, "model"))),
+    TableSpec("table7_latency", "Table 7: per-component latency of one-scene plans (ms, this machine) and PDMS",
+              "latency", (*LATENCY, Column("PDMS", "selected@all/pdms")),
+              settings=lambda p: ", ".join(f"{k.split('.')[-1]}={v}" for k, v in p)),
+    TableSpec("table8_denoising_steps", "Table 8: PDMS versus the Euler steps K (N = 60)", "denoising_steps",
+              (Column("PDMS", "selected@all/pdms"), Column("Denoising (ms)", "latency/denoising_ms", 1.0),
+               Column("Total (ms)", "latency/total_ms", 1.0)),
+              settings=lambda p: f"K={param(p, 'sampling.num_steps')}"),
+    TableSpec("table9_selector_weights", "Table 9: the selector's aggregation weights (w_EP, w_TTC, w_HC)",
+              "selector_weights", V1, settings=lambda p: param(p, "sampling.score_weights")),
+)  # fmt: skip

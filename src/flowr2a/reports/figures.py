@@ -1,0 +1,162 @@
+"""The paper's curves from grid results, as PNG: mean over seeds with a +- std band; a point without runs is
+left out of its line and named in the figure, never drawn as a value."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from flowr2a.reports.catalogue import PLANNERS, REWARD_CELLS, SIGMA_CELLS, param
+from flowr2a.reports.results import GridResults
+
+SCORES = (("PDMS", "pdms"), ("EP", "ep_v1"), ("TTC", "ttc_v1"))
+
+
+def new_figure(panels: int, width: float = 5.0) -> tuple[Figure, list]:
+    figure = Figure(figsize=(width * panels, 4.0), dpi=130, layout="constrained")
+    FigureCanvasAgg(figure)
+    return figure, [figure.add_subplot(1, panels, i + 1) for i in range(panels)]
+
+
+def curve(ax, results: GridResults, settings: list[tuple], x_of, metric: str, label: str) -> list[str]:
+    """One mean +- std line over `settings`; returns the labels of the x values that have no run."""
+    xs, means, stds, missing = [], [], [], []
+    for s in sorted(settings, key=x_of):
+        cell = results.cell(s, metric, 100.0)
+        if cell.missing:
+            missing.append(f"{label} @ {x_of(s):g}")
+            continue
+        xs.append(x_of(s))
+        means.append(cell.mean)
+        stds.append(cell.std)
+    if xs:
+        (line,) = ax.plot(xs, means, marker="o", label=label)
+        ax.fill_between(xs, np.subtract(means, stds), np.add(means, stds), color=line.get_color(), alpha=0.2)
+    return missing
+
+
+def finish(figure: Figure, axes: list, path: Path, missing: list[str]) -> Path:
+    for ax in axes:
+        ax.grid(alpha=0.3)
+        if ax.get_legend_handles_labels()[0]:
+            ax.legend(fontsize=8)
+    if missing:
+        figure.suptitle("missing runs: " + ", ".join(missing[:6]) + (" ..." if len(missing) > 6 else ""),
+                        fontsize=8, color="firebrick")  # fmt: skip
+    figure.savefig(path)
+    return path
+
+
+def reward_target(results: GridResults, path: Path) -> Path:
+    figure, axes = new_figure(2)
+    missing = []
+    for ax, cells, title in ((axes[0], REWARD_CELLS, "granularity"), (axes[1], SIGMA_CELLS, "noise scale")):
+        for cell, label in cells.items():
+            settings = [s for s in results.settings() if param(s, "cell") == cell]
+            missing += curve(ax, results, settings, lambda s: float(param(s, "sampling.s_min")),
+                             "selected@all/pdms", label)  # fmt: skip
+        ax.set(xlabel="target PDM score in r_high", ylabel="single-proposal PDMS", title=f"reward {title}")
+    return finish(figure, axes, path, missing)
+
+
+def cfg_scale(results: GridResults, path: Path) -> Path:
+    figure, axes = new_figure(1)
+    missing = []
+    for label, metric in SCORES:
+        missing += curve(axes[0], results, results.settings(), lambda s: float(param(s, "sampling.cfg_scale")),
+                         f"selected@all/{metric}", label)  # fmt: skip
+    axes[0].set(
+        xlabel="CFG scale w", ylabel="score x 100 (single proposal)", title="classifier-free guidance"
+    )
+    return finish(figure, axes, path, missing)
+
+
+def selector_effect(results: GridResults, path: Path, counts=(1, 2, 4, 8, 16, 32, 60)) -> Path:
+    """PDMS, EP, TTC of the pick among the first k proposals (one evaluation per seed records every k)."""
+    figure, axes = new_figure(1)
+    (setting,) = results.settings() or [()]
+    missing = []
+    for label, metric in SCORES:
+        cells = {k: results.cell(setting, f"selected@{'all' if k == counts[-1] else k}/{metric}", 100.0)
+                 for k in counts}  # fmt: skip
+        present = [k for k, c in cells.items() if not c.missing]
+        missing += [f"{label} @ {k}" for k in counts if k not in present]
+        if present:
+            means = np.array([cells[k].mean for k in present])
+            stds = np.array([cells[k].std for k in present])
+            (line,) = axes[0].plot(present, means, marker="o", label=label)
+            axes[0].fill_between(present, means - stds, means + stds, color=line.get_color(), alpha=0.2)
+    axes[0].set(
+        xscale="log", xlabel="proposals scored by the selector", ylabel="score x 100", title="mode selector"
+    )
+    return finish(figure, axes, path, missing)
+
+
+def sampling_space(results: GridResults, path: Path) -> Path:
+    """PDMS over r_high's [s_min, 1] x t_init's [t_min, 0.9]: a heat map with the value in each cell."""
+    s_values = sorted({float(param(s, "sampling.s_min")) for s in results.settings()})
+    t_values = sorted({float(param(s, "sampling.t_min")) for s in results.settings()})
+    grid = np.full((len(t_values), len(s_values)), np.nan)
+    for s in results.settings():
+        cell = results.cell(s, "selected@all/pdms", 100.0)
+        i, j = (
+            t_values.index(float(param(s, "sampling.t_min"))),
+            s_values.index(float(param(s, "sampling.s_min"))),
+        )
+        grid[i, j] = np.nan if cell.missing else cell.mean
+    figure, axes = new_figure(1, 6.0)
+    ax = axes[0]
+    image = ax.imshow(grid, cmap="RdYlGn", origin="lower", aspect="auto")
+    for i in range(len(t_values)):
+        for j in range(len(s_values)):
+            ax.text(
+                j,
+                i,
+                "missing" if np.isnan(grid[i, j]) else f"{grid[i, j]:.1f}",
+                ha="center",
+                va="center",
+                fontsize=8,
+            )
+    ax.set(xticks=range(len(s_values)), xticklabels=[f"[{v:g}, 1]" for v in s_values],
+           yticks=range(len(t_values)), yticklabels=[f"[{v:g}, 0.9]" for v in t_values],
+           xlabel="r_high target range", ylabel="t_init range", title="sampling space: PDMS (10 proposals)")  # fmt: skip
+    figure.colorbar(image, ax=ax, label="PDMS x 100")
+    figure.savefig(path)
+    return path
+
+
+def objective_balance(results: GridResults, path: Path) -> Path:
+    figure, axes = new_figure(1)
+    missing = []
+    for label, metric in SCORES:
+        missing += curve(axes[0], results, results.settings(), lambda s: float(param(s, "sampling.s_min")),
+                         f"selected@all/{metric}", label)  # fmt: skip
+    axes[0].set(xlabel="s_min of r_high ~ U[s_min, s_min + 0.05]", ylabel="score x 100 (16 proposals)",
+                title="inference-time objective balancing")  # fmt: skip
+    return finish(figure, axes, path, missing)
+
+
+def topk_comparison(results: GridResults, path: Path) -> Path:
+    """Each planner's PDMS of the pick among 1, 4 and all proposals, and its proposals' mean +- std."""
+    figure, axes = new_figure(1, 7.0)
+    ax = axes[0]
+    settings = sorted(results.settings(), key=lambda s: list(PLANNERS).index(param(s, "model")))
+    bars = [("@1", "selected@1/pdms"), ("@4", "selected@4/pdms"), ("@all", "selected@all/pdms"),
+            ("mean of all", "proposals/pdms_mean")]  # fmt: skip
+    width = 0.8 / len(bars)
+    missing = []
+    for b, (label, metric) in enumerate(bars):
+        for i, s in enumerate(settings):
+            cell = results.cell(s, metric, 100.0)
+            if cell.missing:
+                missing.append(f"{param(s, 'model')} {label}")
+                continue
+            error = results.cell(s, "proposals/pdms_std", 100.0).mean if label == "mean of all" else cell.std
+            ax.bar(i + (b - 1.5) * width, cell.mean, width, yerr=error, capsize=2, color=f"C{b}",
+                   label=label if i == 0 else None)  # fmt: skip
+    ax.set(xticks=range(len(settings)), xticklabels=[PLANNERS.get(param(s, "model")) for s in settings],
+           ylabel="PDMS x 100", title="proposal quality: the pick among the first k, and all proposals")  # fmt: skip
+    return finish(figure, axes, path, missing)

@@ -1,0 +1,63 @@
+"""The points of a named grid (conf/grid/<name>.yaml), each with the run fingerprint its run must have.
+
+A report cell is looked up by fingerprint, not by labels: a finished run counts wherever its whole config
+(training and inference knobs) equals the point's, whichever grid or search produced it, and a run with
+any other knob changed never slips into the cell.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+from pathlib import Path
+
+from hydra import compose, initialize_config_dir
+from hydra.core.override_parser.overrides_parser import OverridesParser
+from omegaconf import OmegaConf
+
+from flowr2a.tracking import run_dirs  # noqa: F401  (the resolvers the configs use)
+from flowr2a.tracking.knobs import run_fingerprint
+
+CONF = Path(__file__).resolve().parents[3] / "conf"
+
+
+@dataclass(frozen=True)
+class Point:
+    grid: str
+    params: tuple[tuple[str, str], ...]  # the swept (key, value) pairs without the seed, in grid order
+    seed: int
+    run_fingerprint: str
+
+    def value(self, key: str) -> str:
+        return dict(self.params)[key]
+
+
+def sweep_params(grid: str) -> dict[str, list[str]]:
+    """{key: [values]} of a grid's `hydra.sweeper.params`, values as the command line spells them."""
+    path = CONF / "grid" / f"{grid}.yaml"
+    if not path.is_file():
+        names = sorted(p.stem for p in (CONF / "grid").glob("*.yaml"))
+        raise ValueError(f"no grid named {grid!r}; available: {names}")
+    params = OmegaConf.load(path).hydra.sweeper.params
+    parser = OverridesParser.create()
+    swept = {}
+    for key, value in params.items():
+        override = parser.parse_overrides([f"{key}={value}"])[0]
+        swept[key] = list(override.sweep_string_iterator()) if override.is_sweep_override() else [str(value)]
+    return swept
+
+
+def grid_points(grid: str, base: list[str] = ()) -> list[Point]:
+    """Every point of `grid` (every seed), composed as `python train.py -m grid=<grid> <base>` would."""
+    swept = sweep_params(grid)
+    seeds = [int(s) for s in swept.pop("seed", ["0"])]
+    keys = list(swept)
+    points = []
+    with initialize_config_dir(str(CONF), version_base=None):
+        for values in itertools.product(*(swept[k] for k in keys)):
+            params = tuple(zip(keys, values))
+            cfg = compose("config", overrides=[f"grid={grid}", *base, *(f"{k}={v}" for k, v in params)])
+            for seed in seeds:  # the seed is a plain key: one composition serves every seed
+                cfg.seed = seed
+                points.append(Point(grid, params, seed, run_fingerprint(cfg)))
+    return points

@@ -1,0 +1,1 @@
+"""Optuna searches over the Hydra configs (`sweeps/<name>.yaml`, driven by `search.py`)."""

@@ -1,0 +1,77 @@
+"""A trial: its parameters as Hydra overrides of the search's base config, one tracked run (train or
+reuse, then evaluate) in the run store, and the run's metrics as the objective values.
+
+A search over inference knobs only trains once: every trial's training fingerprint is the same, so all
+but the first re-evaluate the first's checkpoint (train.py's reuse). A search that retrains (e.g. KDE
+alpha) prunes bad trials through Lightning: the pruning callback reports the monitored validation metric
+after each epoch and stops the fit when the pruner says so (the run is recorded as `pruned`).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import optuna
+from hydra import compose, initialize_config_dir
+
+from flowr2a.search.definition import SearchDefinition
+from flowr2a.search.space import SearchSpace
+from flowr2a.tracking.run_dirs import new_run_id
+
+CONF = Path(__file__).resolve().parents[3] / "conf"
+
+
+def denoising_steps(config) -> float:
+    """Euler steps of the proposal that starts earliest, ceil(K (1 - t_min)): the batched decoder calls of
+    one scene's plan (both CFG branches and all N proposals share each call)."""
+    return float(math.ceil(config.sampling.num_steps * (1 - config.sampling.t_min) - 1e-4))
+
+
+COSTS = {"cost/denoising_steps": denoising_steps}  # objectives computed from the trial's config
+
+
+def compose_trial(overrides: list[str]):
+    with initialize_config_dir(str(CONF), version_base=None):
+        return compose("config", overrides=overrides)
+
+
+def trial_overrides(definition: SearchDefinition, params: dict, extra: list[str]) -> list[str]:
+    drawn = [f"{key}={value}" for key, value in params.items()]
+    return [*definition.overrides, *extra, *drawn, f"tracking.grid=search_{definition.name}"]
+
+
+def make_objective(definition: SearchDefinition, extra: list[str]):
+    """objective(trial) -> the objective values, each trial one tracked run."""
+    import train  # the entry point's run logic (repository root on sys.path)
+
+    space = SearchSpace(definition.space)
+
+    def objective(trial: optuna.Trial):
+        overrides = trial_overrides(definition, space.suggest(trial), extra)
+        cfg = compose_trial(overrides)
+        run_dir = Path(cfg.tracking.root).resolve() / "sweeps" / definition.name / new_run_id()
+        callbacks = []
+        if definition.pruning.kind != "none":
+            from optuna_integration import PyTorchLightningPruningCallback
+
+            callbacks.append(PyTorchLightningPruningCallback(trial, monitor=definition.pruning.monitor))
+        record = train.run_tracked(cfg, run_dir, overrides, callbacks)
+        trial.set_user_attr("run_id", record["run_id"])
+        trial.set_user_attr("pid", os.getpid())
+        trial.set_user_attr("training", (record.get("training") or {}).get("status"))
+        return [objective_value(o.metric, record, cfg) for o in definition.objectives]
+
+    return objective
+
+
+def objective_value(metric: str, record: dict, cfg) -> float:
+    if metric in COSTS:
+        return COSTS[metric](cfg)
+    metrics = record["metrics"]
+    if metric not in metrics:
+        raise KeyError(
+            f"objective metric {metric!r} is not in the run's metrics; some: {sorted(metrics)[:12]}"
+        )
+    return float(metrics[metric])

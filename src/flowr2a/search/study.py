@@ -1,0 +1,123 @@
+"""The study: persistent storage, a trial budget shared by restarts and workers, and the worker loop.
+
+Budget. `n_trials` counts every trial that ran or runs: complete, pruned, failed by an error, running or
+waiting. A trial whose worker died (its heartbeat stopped for `grace_s`) is failed by Optuna and re-queued
+with the same parameters (`RetryHeartbeatStaleTrialCallback`); the failed copy no longer counts, its retry does.
+So a restarted search continues the count, and a killed trial is neither lost nor counted twice. (A worker
+killed in the instant between creating a trial and its first heartbeat leaves a trial Optuna cannot tell
+from a live one; `search.py <name> --fail-running` marks such trials failed once no worker is running.)
+
+Workers. Each worker counts and creates its next trial under a file lock beside the run store
+(`<tracking.root>/sweeps/<name>.lock`), so workers never overshoot the budget: on one machine, and across
+machines when the run store is on shared storage whose locks reach every node (flock over NFS on Linux).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import time
+import warnings
+from pathlib import Path
+
+import optuna
+from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback, fail_stale_trials
+from optuna.trial import TrialState
+
+from flowr2a.data.store_files import exclusive
+from flowr2a.search.definition import SearchDefinition
+
+# Heartbeats and trial retries are marked experimental in Optuna; they are the documented way to recover
+# the trials of killed workers, which a resumable search needs.
+warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+
+
+def default_storage(definition: SearchDefinition, root: Path) -> str:
+    return definition.storage or f"sqlite:///{(root / 'sweeps' / f'{definition.name}.db').resolve()}"
+
+
+def open_storage(url: str, definition: SearchDefinition) -> RDBStorage:
+    """The study's RDB storage with heartbeats, or a clear error naming the URL."""
+    if url.startswith("sqlite:///"):
+        try:
+            Path(url.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
+        except OSError as error:
+            raise ValueError(f"storage {url!r} cannot be opened: {error}") from error
+    try:
+        return RDBStorage(
+            url,
+            heartbeat_interval=definition.heartbeat_s,
+            grace_period=definition.grace_s,
+            heartbeat_stale_trial_callback=RetryHeartbeatStaleTrialCallback(max_retry=3),
+            engine_kwargs={"connect_args": {"timeout": 60}} if url.startswith("sqlite") else None,
+        )
+    except Exception as error:  # SQLAlchemy's errors differ by backend; all mean the same to the user
+        raise ValueError(f"storage {url!r} cannot be opened: {type(error).__name__}: {error}") from error
+
+
+def make_sampler(definition: SearchDefinition, stream: int = 0) -> optuna.samplers.BaseSampler:
+    """The search's sampler, seeded per `stream`: a restarted search or a second worker must not replay the
+    draws of the first (a replayed draw would only find its finished run again)."""
+    seed = definition.seed * 1_000_003 + stream
+    if definition.sampler == "random":
+        return optuna.samplers.RandomSampler(seed=seed)
+    if definition.sampler == "nsga2":
+        return optuna.samplers.NSGAIISampler(seed=seed)
+    return optuna.samplers.TPESampler(seed=seed, multivariate=True)
+
+
+def make_pruner(definition: SearchDefinition) -> optuna.pruners.BasePruner:
+    kind = definition.pruning.kind
+    if kind == "median":
+        return optuna.pruners.MedianPruner(
+            n_startup_trials=3, n_warmup_steps=definition.pruning.warmup_epochs
+        )
+    if kind == "hyperband":
+        return optuna.pruners.HyperbandPruner()
+    return optuna.pruners.NopPruner()
+
+
+def load_study(definition: SearchDefinition, storage: RDBStorage, worker: int = 0) -> optuna.Study:
+    """The study (created on first use); its sampler's stream is set by the trials so far and the worker."""
+    directions = [o.direction for o in definition.objectives]
+    study = optuna.create_study(
+        storage=storage, study_name=definition.name, directions=directions, load_if_exists=True,
+        pruner=make_pruner(definition),
+    )  # fmt: skip
+    if study.directions != [optuna.study.StudyDirection[d.upper()] for d in directions]:
+        raise ValueError(
+            f"study {definition.name!r} in this storage has other directions: {study.directions}"
+        )
+    study.sampler = make_sampler(definition, stream=1000 * len(study.get_trials(deepcopy=False)) + worker)
+    return study
+
+
+def budget_used(study: optuna.Study) -> int:
+    """Trials that count toward the budget (see the module docstring)."""
+    trials = study.get_trials(deepcopy=False)
+    retried = {RetryHeartbeatStaleTrialCallback.retried_trial_number(t) for t in trials} - {None}
+    return sum(1 for t in trials if t.state != TrialState.FAIL or t.number not in retried)
+
+
+def run_worker(study: optuna.Study, objective, budget: int, lock_path: Path, poll_s: float) -> int:
+    """Run trials until the budget is used and no trial is left running; returns how many ran here."""
+    ran = 0
+    while True:
+        lock = contextlib.ExitStack()
+        lock.enter_context(exclusive(lock_path))
+        try:
+            fail_stale_trials(study)  # dead workers' trials: failed and re-queued (same parameters)
+            if budget_used(study) >= budget:
+                if not study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+                    return ran
+                lock.close()
+                time.sleep(poll_s)  # wait: a running trial may still die and need a retry
+                continue
+
+            def unlocking(trial, lock=lock):  # the trial exists (RUNNING) now: others may count it
+                lock.close()
+                return objective(trial)
+
+            study.optimize(unlocking, n_trials=1, catch=(Exception,), gc_after_trial=True)
+            ran += 1
+        finally:
+            lock.close()

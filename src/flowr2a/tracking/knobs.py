@@ -1,0 +1,58 @@
+"""Which config keys change the trained model and which only change how it is evaluated.
+
+Training knobs (the data, the model, the reward variant, sigma, KDE alpha, the dropout schedule in
+`model.reward_encoder`, the loss weights, the stages, the seed...) define the *training fingerprint*: two
+runs with the same one train the same model, so the second may reuse the first's checkpoint. Inference
+knobs (CFG scale, N, K, t_init and r_high ranges, the selector's weights: `sampling`; the evaluation
+settings; a baseline's `model.inference_weights`) are re-evaluated on that checkpoint. Bookkeeping keys
+(workers, logger, where runs go) change neither. Every top-level key must be classified: a new config key
+that is not is an error, not a silent miss in the fingerprint.
+"""
+
+from __future__ import annotations
+
+from omegaconf import DictConfig, OmegaConf
+
+from flowr2a.tracking.fingerprint import fingerprint
+
+TRAINING = (
+    "world", "sim", "features", "vocab", "data", "sampler", "reward", "model", "stage2_sampling", "trainer",
+    "seed", "sigma", "batch_size", "stages", "losses", "optim",
+)  # fmt: skip
+INFERENCE = ("sampling", "evaluation")
+BOOKKEEPING = ("num_workers", "threads", "label_workers", "resume", "logger", "tracking", "checkpoint")
+# Nested keys moved out of a training node: (node, key, "inference" | "bookkeeping").
+MOVED = (
+    ("data", "root", "bookkeeping"),
+    ("model", "inference_weights", "inference"),  # Hydra-MDP's aggregation weights
+    ("model", "inference_noise_timestep", "inference"),  # DiffusionDrive's truncated-diffusion start
+    ("model", "inference_timesteps", "inference"),  # and its denoising steps
+)
+
+
+def split_knobs(cfg: DictConfig) -> tuple[dict, dict]:
+    """(training knobs, inference knobs) of a resolved config, as plain dicts."""
+    plain = OmegaConf.to_container(cfg, resolve=True)
+    unknown = sorted(set(plain) - set(TRAINING) - set(INFERENCE) - set(BOOKKEEPING))
+    if unknown:
+        raise ValueError(
+            f"config keys {unknown} are not classified as training, inference or bookkeeping knobs; add them "
+            "to flowr2a.tracking.knobs"
+        )
+    training = {k: plain[k] for k in TRAINING if k in plain}
+    inference = {k: plain[k] for k in INFERENCE if k in plain}
+    for node, key, kind in MOVED:
+        value = training.get(node, {}).pop(key, None) if isinstance(training.get(node), dict) else None
+        if kind == "inference" and value is not None:
+            inference[f"{node}.{key}"] = value
+    return training, inference
+
+
+def training_fingerprint(cfg: DictConfig) -> str:
+    return fingerprint(training=split_knobs(cfg)[0])
+
+
+def run_fingerprint(cfg: DictConfig) -> str:
+    """The whole experiment: equal for two runs that would train and evaluate identically."""
+    training, inference = split_knobs(cfg)
+    return fingerprint(training=training, inference=inference)

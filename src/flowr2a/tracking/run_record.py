@@ -1,0 +1,83 @@
+"""The record of one run, `<run dir>/run.json`: what ran (resolved config, command-line overrides, training
+and run fingerprints, git revision and dirty flag, seed, library versions), when (start, end), how it went
+(`running` -> `done` | `failed` with the traceback | `pruned` by a search), how its model came about
+(trained here, resumed from another run's checkpoint, or reused from a run with the same training
+fingerprint) and its final metrics. Lightning's CSV logs sit beside it in `logs/`.
+
+The file is created with an exclusive open (a second run can never take over a folder) and every update
+rewrites it atomically, so a crash leaves the previous complete version, never half a file.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import json
+import os
+import socket
+import sys
+import traceback
+from pathlib import Path
+
+from omegaconf import DictConfig, OmegaConf
+
+from flowr2a.data.store_files import write_atomically
+from flowr2a.tracking.environment import git_state, library_versions
+
+RECORD_NAME = "run.json"
+STATUSES = ("running", "done", "failed", "pruned")
+REPO = Path(__file__).resolve().parents[3]
+
+
+def utc_now() -> str:
+    return dt.datetime.now(dt.timezone.utc).isoformat(timespec="microseconds")
+
+
+class RunRecord:
+    def __init__(self, path: Path, data: dict):
+        self.path, self.data = path, data
+
+    @classmethod
+    def create(cls, run_dir: Path, cfg: DictConfig, overrides: list[str], fingerprints: dict) -> RunRecord:
+        """A new `running` record; refuses a folder that already holds one."""
+        run_dir.mkdir(parents=True, exist_ok=True)
+        data = {
+            "run_id": run_dir.name,
+            "status": "running",
+            "started": utc_now(),
+            "ended": None,
+            "grid": cfg.tracking.grid,
+            "cell": cfg.tracking.cell,
+            "planner": cfg.model.get("kind", "flowr2a"),
+            "seed": int(cfg.seed),
+            **fingerprints,  # training_fingerprint, run_fingerprint
+            "overrides": list(overrides),
+            "command": sys.argv,
+            "host": socket.gethostname(),
+            "pid": os.getpid(),
+            "git": git_state(REPO),
+            "libraries": library_versions(),
+            "training": None,
+            "metrics": None,
+            "error": None,
+            "config": OmegaConf.to_container(cfg, resolve=True),
+        }
+        path = run_dir / RECORD_NAME
+        with open(path, "x") as f:  # exclusive: FileExistsError if any run wrote here first
+            json.dump(data, f, indent=2)
+        return cls(path, data)
+
+    def update(self, **fields) -> None:
+        self.data.update(fields)
+        text = json.dumps(self.data, indent=2).encode()
+        write_atomically(self.path, lambda f: f.write(text))
+
+    def finish(self, metrics: dict[str, float]) -> None:
+        self.update(status="done", ended=utc_now(), metrics=metrics)
+
+    def fail(self, error: BaseException, status: str = "failed") -> None:
+        text = "".join(traceback.format_exception(type(error), error, error.__traceback__))
+        self.update(
+            status=status,
+            ended=utc_now(),
+            error={"type": type(error).__name__, "message": str(error), "traceback": text},
+        )

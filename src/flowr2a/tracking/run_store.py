@@ -1,0 +1,89 @@
+"""The run store: every run record under a root folder (at any depth), as records and as a pandas DataFrame.
+
+Only `done` runs are results; running (or killed), failed and pruned runs are listed with their status and
+never mixed into a table. A record that cannot be read is an error naming the file: nothing is skipped
+silently and nothing is deleted.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pandas as pd
+
+from flowr2a.tracking.run_record import RECORD_NAME, STATUSES
+
+REQUIRED = ("run_id", "status", "started", "training_fingerprint", "run_fingerprint", "config")
+
+
+class CorruptRecordError(ValueError):
+    pass
+
+
+def read_record(path: Path) -> dict:
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise CorruptRecordError(
+            f"run record {path} cannot be read ({error}); move it out of the run store or repair it"
+        ) from error
+    missing = [key for key in REQUIRED if not isinstance(data, dict) or key not in data]
+    if missing or data["status"] not in STATUSES:
+        raise CorruptRecordError(
+            f"run record {path} lacks {missing} or has status {data.get('status')!r} (allowed: {STATUSES}); "
+            "move it out of the run store or repair it"
+        )
+    data["dir"] = str(path.parent)
+    return data
+
+
+class RunStore:
+    def __init__(self, root: Path | str):
+        self.root = Path(root)
+        paths = sorted(self.root.glob(f"**/{RECORD_NAME}")) if self.root.is_dir() else []
+        self.records = sorted((read_record(p) for p in paths), key=lambda r: r["started"])
+
+    def frame(self) -> pd.DataFrame:
+        """One row per run: the record's fields, `config.<key path>` and `metrics.<name>` columns."""
+        rows = [{k: v for k, v in r.items() if k not in ("error",)} for r in self.records]
+        frame = pd.json_normalize(rows, sep=".") if rows else pd.DataFrame(columns=["run_id", "status"])
+        frame["finished"] = frame["status"] == "done"
+        return frame
+
+    def results(self) -> pd.DataFrame:
+        """The finished runs only: the rows every table and figure is made of."""
+        frame = self.frame()
+        return frame[frame["finished"]].reset_index(drop=True)
+
+    # ------------------------------------------------------------------- lookups by fingerprint
+    def done_run(self, run_fingerprint: str) -> dict | None:
+        """The latest finished run of exactly this experiment."""
+        runs = [r for r in self.records if r["status"] == "done" and r["run_fingerprint"] == run_fingerprint]
+        return runs[-1] if runs else None
+
+    def trained_checkpoint(self, training_fingerprint: str) -> tuple[dict, Path] | None:
+        """The run that trained this model to the end, and its checkpoint (the run's evaluation may have
+        failed; its model is still whole). Runs that reused a model are not sources: they point to one."""
+        for record in reversed(self.records):
+            training = record.get("training") or {}
+            trained_here = training.get("status") in ("trained", "resumed") and training.get("done")
+            if record["training_fingerprint"] == training_fingerprint and trained_here:
+                checkpoint = Path(training["checkpoint"])
+                if checkpoint.is_file():
+                    return record, checkpoint
+        return None
+
+    def unfinished_checkpoint(self, training_fingerprint: str) -> tuple[dict, Path] | None:
+        """The latest run whose training of this model was cut off and left a last checkpoint."""
+        for record in reversed(self.records):
+            training = record.get("training") or {}
+            checkpoint = Path(record["dir"]) / "checkpoints" / "last.ckpt"
+            if (
+                record["training_fingerprint"] == training_fingerprint
+                and training.get("status") in ("trained", "resumed")
+                and not training.get("done")
+                and checkpoint.is_file()
+            ):
+                return record, checkpoint
+        return None

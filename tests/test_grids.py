@@ -1,0 +1,124 @@
+"""Named grids end to end on tiny data: the records they leave, skipping finished runs on a re-run,
+re-evaluating a trained model for an inference-only change, and resuming a cut-off training."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import lightning as L
+import pandas as pd
+import pytest
+import torch
+from conftest import ROOT, TINY_RUN, run_script
+from hydra import compose, initialize_config_dir
+
+from flowr2a.tracking.run_store import RunStore
+
+sys.path.insert(0, str(ROOT))
+import train
+
+GRID = ["-m", "grid=table4", "seed=0", "cell=reward_score_only,sigma_0"]
+# The tiny job without what the single-proposal preset of the grid sets (the command line would win).
+TINY_SINGLE = [o for o in TINY_RUN if not o.startswith(("stages.stage2_epochs", "sampling.num_proposals"))]
+
+
+def train_args(root: Path, data: Path, *extra: str) -> list[str]:
+    return [*extra, f"tracking.root={root}", f"data.root={data}", *TINY_SINGLE]
+
+
+@pytest.fixture(scope="module")
+def grid(tiny_data, tmp_path_factory):
+    root = tmp_path_factory.mktemp("runs")
+    result = run_script("train.py", *train_args(root, tiny_data, *GRID))
+    assert result.returncode == 0, result.stderr[-3000:]
+    return root, tiny_data
+
+
+def test_tiny_grid_leaves_complete_records(grid):
+    root, _ = grid
+    records = {r["cell"]: r for r in RunStore(root).records}
+    assert set(records) == {"reward_score_only", "sigma_0"}
+    for cell, record in records.items():
+        config, metrics = record["config"], record["metrics"]
+        assert record["status"] == "done" and record["grid"] == "table4" and record["seed"] == 0
+        assert f"cell={cell}" in record["overrides"]
+        assert (
+            config["stages"]["stage2_epochs"] == 0 and config["sampling"]["num_proposals"] == 1
+        )  # the preset
+        assert record["training"]["status"] == "trained" and record["training"]["done"]
+        assert Path(record["training"]["checkpoint"]).is_file()
+        assert metrics["scenes"] == 4 and 0 <= metrics["selected@all/pdms"] <= 1
+        assert all(math.isfinite(v) for v in metrics.values())
+        assert record["git"]["revision"] and record["libraries"]["lightning"] == L.__version__
+        assert record["started"] < record["ended"]
+        csv = Path(record["dir"]) / "logs" / "version_0" / "metrics.csv"
+        assert "val_loss" in csv.read_text().splitlines()[0] and len(pd.read_csv(csv)) >= 1
+    assert records["reward_score_only"]["config"]["reward"]["name"] == "score_only"
+    assert records["sigma_0"]["config"]["sigma"] == 0.0
+    assert records["sigma_0"]["config"]["reward"]["name"] == "per_timestep"
+    assert len({r["training_fingerprint"] for r in records.values()}) == 2
+
+
+def test_rerunning_a_grid_skips_its_finished_runs(grid):
+    root, data = grid
+    before = sorted(p.parent.name for p in root.glob("**/run.json"))
+    result = run_script("train.py", *train_args(root, data, *GRID))
+    assert result.returncode == 0, result.stderr[-3000:]
+    assert result.stdout.count("skipped: run") == 2
+    assert sorted(p.parent.name for p in root.glob("**/run.json")) == before
+    assert not [p for p in root.glob("multirun/*/*") if p.is_dir() and not (p / "run.json").exists()]
+
+
+def test_an_inference_only_change_re_evaluates_the_trained_model(grid):
+    root, data = grid
+    extra = ("cell=sigma_0", "seed=0", "+preset=single_proposal", "sampling.cfg_scale=2.0")
+    result = run_script("train.py", *train_args(root, data, *extra))
+    assert result.returncode == 0, result.stderr[-3000:]
+    store = RunStore(root)
+    source = next(r for r in store.records if r["cell"] == "sigma_0" and r["training"]["status"] == "trained")
+    latest = store.records[-1]
+    assert latest["training"]["status"] == "reused" and latest["training"]["from_run"] == source["run_id"]
+    assert latest["config"]["sampling"]["cfg_scale"] == 2.0 and latest["status"] == "done"
+    assert not (Path(latest["dir"]) / "checkpoints").exists()
+    assert sum(r["training"]["status"] == "trained" for r in store.records) == 2  # no third training
+
+
+def test_a_grid_is_a_multirun_and_an_unknown_grid_names_the_grids(tmp_path):
+    single = run_script("train.py", "grid=table4", f"tracking.root={tmp_path}", f"data.root={tmp_path}")
+    assert single.returncode != 0 and "is a multirun: python train.py -m grid=table4" in single.stderr
+    unknown = run_script("train.py", "-m", "grid=tabel4", f"tracking.root={tmp_path}")
+    assert unknown.returncode != 0 and "table4" in unknown.stderr and "selector_weights" in unknown.stderr
+    assert not list(tmp_path.glob("**/run.json"))
+
+
+class StopAfterFirstEpoch(L.Callback):
+    """A crash as epoch 1 starts, after epoch 0's checkpoint was written."""
+
+    def on_train_epoch_start(self, trainer, module):
+        if trainer.current_epoch == 1:
+            raise RuntimeError("simulated crash after epoch 0")
+
+
+def test_a_cut_off_training_resumes_from_its_last_checkpoint(tiny_data, tmp_path):
+    overrides = [*TINY_RUN, f"data.root={tiny_data}", f"tracking.root={tmp_path}", "stages.stage1_epochs=2",
+                 "stages.stage2_epochs=0", "evaluation.latency_scenes=0"]  # fmt: skip
+    with initialize_config_dir(str(ROOT / "conf"), version_base=None):
+        cfg = compose("config", overrides=overrides)
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        train.run_tracked(cfg, tmp_path / "first", overrides, [StopAfterFirstEpoch()])
+    first = json.loads((tmp_path / "first" / "run.json").read_text())
+    assert first["status"] == "failed" and "simulated crash" in first["error"]["traceback"]
+    assert not first["training"]["done"]
+    record = train.run_tracked(cfg, tmp_path / "second", overrides)
+    assert record["status"] == "done" and record["training"]["status"] == "resumed"
+    assert record["training"]["from_run"] == "first"
+    checkpoint = torch.load(tmp_path / "second" / "checkpoints" / "last.ckpt", weights_only=False)
+    assert (
+        checkpoint["epoch"] == 1 and checkpoint["global_step"] == 2 * 3
+    )  # epochs 0, 1 of 3 steps (12 scenes)
+    logged = pd.read_csv(tmp_path / "second" / "logs" / "version_0" / "metrics.csv")
+    assert set(logged["epoch"].dropna().astype(int)) == {1}  # epoch 0 was not trained again
+    assert RunStore(tmp_path).results()["run_id"].tolist() == ["second"]  # the failed run is not a result

@@ -1,0 +1,132 @@
+"""Reports from a fixture run store: every table and figure is regenerated from the records alone, cells are
+means +- std over seeds, a missing run shows as missing (never a number), and runs that are not finished or
+that differ in any knob stay out."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import pytest
+
+from flowr2a.reports.grid_points import grid_points, sweep_params
+from flowr2a.reports.results import GridResults, metric_value
+from flowr2a.tracking.run_store import RunStore
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+import report  # noqa: E402
+
+SCORES = (
+    "pdms",
+    "epdms",
+    "nc",
+    "nc_v1",
+    "dac",
+    "ddc",
+    "tlc",
+    "ep",
+    "ep_v1",
+    "ttc",
+    "ttc_v1",
+    "lk",
+    "hc",
+    "c",
+)
+
+
+def write(root: Path, name: str, point, status: str, pdms: float, planner: str = "flowr2a") -> None:
+    metrics = {f"selected@{k}/{m}": pdms for k in ("all", "1", "4") for m in SCORES}
+    metrics |= {"proposals/pdms_mean": pdms - 0.1, "proposals/pdms_std": 0.2, "proposals/count": 64.0}
+    record = {"run_id": name, "status": status, "started": name, "training_fingerprint": "t",
+              "run_fingerprint": point.run_fingerprint, "planner": planner, "grid": point.grid,
+              "config": {"seed": point.seed}, "metrics": metrics}  # fmt: skip
+    (root / name).mkdir(parents=True)
+    (root / name / "run.json").write_text(json.dumps(record))
+
+
+@pytest.fixture(scope="module")
+def store(tmp_path_factory):
+    """Table 4 with one run missing (score_only, seed 2) and a failed run in its place; Table 1 complete."""
+    root = tmp_path_factory.mktemp("store")
+    for i, point in enumerate(grid_points("table4")):
+        cell = dict(point.params)["cell"]
+        if cell == "reward_score_only" and point.seed == 2:
+            write(root, f"failed{i}", point, "failed", 0.99)  # not a result
+            continue
+        base = {"reward_score_only": 0.80, "reward_sub_rewards": 0.85}.get(cell, 0.88)
+        write(root, f"t4_{i:02d}", point, "done", base + 0.02 * point.seed)
+    for i, point in enumerate(grid_points("table1")):
+        model = dict(point.params)["model"]
+        write(
+            root,
+            f"t1_{i:02d}",
+            point,
+            "done",
+            0.7 + 0.01 * point.seed,
+            "flowr2a" if model == "default" else model,
+        )
+    return root
+
+
+def test_grid_points_follow_the_grid_file():
+    assert sweep_params("table4")["seed"] == ["0", "1", "2"]
+    points = grid_points("table4")
+    assert len(points) == 15 and len({p.run_fingerprint for p in points}) == 15
+    with pytest.raises(ValueError, match="available"):
+        sweep_params("tabel4")
+
+
+@pytest.fixture(scope="module")
+def reported(store, tmp_path_factory) -> Path:
+    out = tmp_path_factory.mktemp("report")
+    report.main(["--root", str(store), "--out", str(out), "--no-qualitative"])
+    return out
+
+
+def test_tables_are_means_over_seeds_and_a_missing_run_says_so(reported):
+    tmp_path = reported
+    table4a = (tmp_path / "table4a_reward_granularity.md").read_text()
+    pdms = next(line for line in table4a.splitlines() if line.startswith("| PDMS"))
+    # score_only: seeds 0, 1 only (0.80, 0.82) -> 81.0 +- 1.4 of 2/3; sub_rewards: 85, 87, 89 -> 87.0 +- 2.0
+    assert pdms == "| PDMS | 81.0 ± 1.4 (2/3) | 87.0 ± 2.0 | 90.0 ± 2.0 |"
+    tex = (tmp_path / "table4b_reward_noise.tex").read_text()
+    assert r"\toprule" in tex and r"\bottomrule" in tex and r"$90.0 \pm 2.0$" in tex
+    readme = (tmp_path / "README.md").read_text()
+    assert "1 of 15 runs missing (cell=reward_score_only seed=2)" in readme
+    assert "python train.py -m grid=table4" in readme
+    assert "| PDMS | missing | missing | missing |" in (
+        tmp_path / "table8_denoising_steps.md"
+    ).read_text().replace("| K=2 | missing | missing | missing |", "| PDMS | missing | missing | missing |")
+    for figure in ("fig_reward_ablation.png", "fig_cfg.png", "fig_selector.png", "fig_topk.png"):
+        assert (tmp_path / figure).stat().st_size > 1000
+
+
+def test_the_baselines_are_rows_of_table_1(reported):
+    table1 = (reported / "table1_planners.md").read_text().splitlines()
+    rows = {
+        line.split("|")[1].strip(): line
+        for line in table1
+        if line.startswith("| ") and line.split("|")[1].strip()
+    }
+    assert set(rows) == {"FlowR2A (N=60)", "Transfuser (1)", "Hydra-MDP (V)", "DiffusionDrive (20)"}
+    assert all("71.0 ± 1.0" in line and "missing" not in line for line in rows.values())
+
+
+def test_a_run_with_another_knob_is_not_a_cell(store, tmp_path):
+    root = tmp_path / "store"
+    point = grid_points("table4", ["sampling.cfg_scale=2.0"])[0]  # table 4's first point, but another w
+    write(root, "other", point, "done", 0.5)
+    results = GridResults(RunStore(root), grid_points("table4"))
+    assert all(c.missing for c in [results.cell(k, "selected@all/pdms") for k in results.settings()])
+
+
+def test_selected_at_k_of_a_planner_with_fewer_proposals_is_its_output():
+    record = {"metrics": {"selected@all/pdms": 0.7, "selected@1/pdms": 0.6, "proposals/count": 4.0}}
+    assert metric_value(record, "selected@1/pdms") == 0.6
+    assert metric_value(record, "selected@4/pdms") == 0.7  # 4 proposals: the pick among 4 is the output
+    assert (
+        metric_value({"metrics": {"selected@all/pdms": 0.7, "proposals/count": 64.0}}, "selected@4/pdms")
+        is None
+    )
