@@ -15,9 +15,9 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-import search  # noqa: E402
-from flowr2a.search.objective import compose_trial  # noqa: E402
-from flowr2a.tracking.run_store import RunStore  # noqa: E402
+import search
+from flowr2a.search.objective import compose_trial
+from flowr2a.tracking.run_store import RunStore
 
 
 def summary(name: str, root: Path) -> dict:
