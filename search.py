@@ -29,7 +29,14 @@ from flowr2a.data.pipeline import available_cores  # noqa: E402
 from flowr2a.search.definition import SWEEPS, available, load_definition  # noqa: E402
 from flowr2a.search.export import export_study  # noqa: E402
 from flowr2a.search.objective import compose_trial, make_objective  # noqa: E402
-from flowr2a.search.study import budget_used, default_storage, load_study, open_storage, run_worker  # noqa: E402
+from flowr2a.search.study import (  # noqa: E402
+    budget_used,
+    default_storage,
+    fail_running,
+    load_study,
+    open_storage,
+    run_worker,
+)  # fmt: skip
 
 
 def arguments(argv=None) -> argparse.Namespace:
@@ -46,6 +53,8 @@ def arguments(argv=None) -> argparse.Namespace:
     )
     parser.add_argument("--report-dir", default=None, help="default: reports/sweeps/<name>")
     parser.add_argument("--export-only", action="store_true")
+    parser.add_argument("--fail-running", action="store_true",
+                        help="first fail and re-queue every RUNNING trial (only while no worker runs)")  # fmt: skip
     parser.add_argument("--sweeps-dir", default=str(SWEEPS), help="where <name>.yaml is (default: sweeps/)")
     argv = list(sys.argv[1:] if argv is None else argv)
     split = argv.index("--") if "--" in argv else len(argv)
@@ -84,12 +93,15 @@ def main(argv=None) -> None:
     args = arguments(argv)
     definition, _, _, url, study = setup(args)
     budget = args.trials or definition.n_trials
+    if args.fail_running:
+        print(f"failed and re-queued the running trials {fail_running(study, open_storage(url, definition))}")
     print(f"study {definition.name} in {url}: {budget_used(study)} of {budget} trials used")
     if not args.export_only:
         threads = max(1, available_cores() // args.workers)
         if args.workers > 1 and not study.get_trials(deepcopy=False):
             args_first = argparse.Namespace(**{**vars(args), "trials": 1})
-            worker(args_first, threads, 0)  # the first trial alone: a model the others reuse is trained once
+            # The first trial alone, on every core: a model the others reuse is trained once.
+            worker(args_first, available_cores(), 0)
         context = multiprocessing.get_context("spawn")
         ready = context.Barrier(args.workers) if args.workers > 1 else None
         others = [

@@ -30,6 +30,7 @@ from omegaconf import DictConfig
 from flowr2a.config_utils import from_dict, plain
 from flowr2a.data.config import SamplerConfig
 from flowr2a.data.pipeline import available_cores, job_from_config
+from flowr2a.data.store_files import exclusive
 from flowr2a.evaluation.evaluate import evaluate_planner, results_table
 from flowr2a.evaluation.proposal_metrics import EvaluationConfig
 from flowr2a.flow.sampler import SamplingConfig
@@ -99,28 +100,51 @@ def load_trained(module_class, checkpoint: Path, cfg: DictConfig):
     return module
 
 
-def train_or_reuse(cfg, module, data, store: RunStore, record: RunRecord, callbacks):
-    """The trained module: reused from a run with the same training fingerprint, or trained here
-    (resumed from a cut-off run's last checkpoint when there is one)."""
-    run_dir, tracking = record.path.parent, cfg.tracking
-    fp = record.data["training_fingerprint"]
-    reusable = store.trained_checkpoint(fp) if tracking.reuse_training and not cfg.resume else None
-    if reusable:
-        source, checkpoint = reusable
-        record.update(training={"status": "reused", "from_run": source["run_id"], "checkpoint": str(checkpoint),
-                                "done": True, "seconds": 0.0})  # fmt: skip
-        print(f"reusing the model of run {source['run_id']} (same training fingerprint {fp[:12]})")
-        data.setup("test")
-        return load_trained(type(module), checkpoint, cfg)
-    unfinished = store.unfinished_checkpoint(fp) if tracking.resume_unfinished and not cfg.resume else None
-    resume = cfg.resume or (str(unfinished[1]) if unfinished else None)
-    status = "resumed" if resume else "trained"
-    record.update(training={"status": status, "from_run": unfinished[0]["run_id"] if unfinished else None,
-                            "resumed_from": resume, "done": False})  # fmt: skip
-    start = time.perf_counter()
-    fit(cfg, module, data, run_dir, resume, callbacks)
-    record.update(training={**record.data["training"], "done": True, "seconds": time.perf_counter() - start,
-                            "checkpoint": str(run_dir / "checkpoints" / "last.ckpt")})  # fmt: skip
+def train_or_reuse(cfg, module, data, record: RunRecord, callbacks):
+    """The trained module: reused from the run that trained this training fingerprint, or trained here
+    (resumed from a cut-off run's last checkpoint when there is one).
+
+    One process at a time decides and trains each model: a parallel job with the same training fingerprint
+    waits on the lock, then finds the model trained and reuses it, instead of training it again or
+    resuming from a checkpoint that a live run is still writing."""
+    root, fp = Path(cfg.tracking.root).resolve(), record.data["training_fingerprint"]
+    with exclusive(root / "locks" / f"training_{fp[:32]}.lock"):
+        store = RunStore(root)  # re-read under the lock: the run that held it may have trained this model
+        reusable = store.trained_checkpoint(fp) if cfg.tracking.reuse_training and not cfg.resume else None
+        if reusable:
+            return reuse(cfg, module, data, record, *reusable)
+        unfinished = (
+            store.unfinished_checkpoint(fp) if cfg.tracking.resume_unfinished and not cfg.resume else None
+        )
+        return train_here(cfg, module, data, record, unfinished, callbacks)
+
+
+def reuse(cfg, module, data, record: RunRecord, source: dict, checkpoint: Path):
+    training = {"status": "reused", "from_run": source["run_id"], "checkpoint": str(checkpoint), "done": True}
+    record.update(training={**training, "seconds": 0.0})
+    print(f"reusing the model of run {source['run_id']} (same training fingerprint)")
+    data.setup("test")
+    return load_trained(type(module), checkpoint, cfg)
+
+
+def train_here(cfg, module, data, record: RunRecord, unfinished, callbacks):
+    """Fit (from `resume=`, or from a cut-off run's checkpoint) and record the training. A run continued
+    from a checkpoint the user gave is `continued`: its model may mix configs, so no run reuses it."""
+    if cfg.resume:
+        training = {"status": "continued", "from_run": None, "resumed_from": str(cfg.resume)}
+    elif unfinished:
+        training = {
+            "status": "resumed",
+            "from_run": unfinished[0]["run_id"],
+            "resumed_from": str(unfinished[1]),
+        }
+    else:
+        training = {"status": "trained", "from_run": None, "resumed_from": None}
+    record.update(training={**training, "done": False})
+    run_dir, start = record.path.parent, time.perf_counter()
+    fit(cfg, module, data, run_dir, training["resumed_from"], callbacks)
+    seconds, checkpoint = time.perf_counter() - start, str(run_dir / "checkpoints" / "last.ckpt")
+    record.update(training={**training, "done": True, "seconds": seconds, "checkpoint": checkpoint})
     return module
 
 
@@ -139,13 +163,13 @@ def run_tracked(cfg: DictConfig, run_dir: Path, overrides: list[str], callbacks=
     try:
         job, module, data, sampling, evaluation = build(cfg, overrides)
         store = RunStore(Path(cfg.tracking.root).resolve())  # reads (and checks) every record first
+        fingerprints = {
+            "training_fingerprint": training_fingerprint(cfg),
+            "run_fingerprint": run_fingerprint(cfg),
+        }
     except Exception:
         _remove_unrecorded(run_dir)  # bad input leaves nothing behind, not even Hydra's folder
         raise
-    fingerprints = {
-        "training_fingerprint": training_fingerprint(cfg),
-        "run_fingerprint": run_fingerprint(cfg),
-    }
     done = store.done_run(fingerprints["run_fingerprint"]) if cfg.tracking.skip_done else None
     if done:
         print(f"skipped: run {done['run_id']} already did this ({done['dir']})")
@@ -155,7 +179,7 @@ def run_tracked(cfg: DictConfig, run_dir: Path, overrides: list[str], callbacks=
     try:
         with torch.random.fork_rng():  # a run that labels its data trains exactly like one that finds it
             data.prepare_data()
-        module = train_or_reuse(cfg, module, data, store, record, callbacks)
+        module = train_or_reuse(cfg, module, data, record, callbacks)
         start = time.perf_counter()
         metrics = evaluate_planner(
             module.model, data.datasets[evaluation.split], sampling, evaluation, job.sim, int(cfg.seed),

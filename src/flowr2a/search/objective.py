@@ -9,13 +9,14 @@ after each epoch and stops the fit when the pruner says so (the run is recorded 
 
 from __future__ import annotations
 
-import math
 import os
 from pathlib import Path
 
 import optuna
+import torch
 from hydra import compose, initialize_config_dir
 
+from flowr2a.flow.sampler import num_euler_steps
 from flowr2a.search.definition import SearchDefinition
 from flowr2a.search.space import SearchSpace
 from flowr2a.tracking.run_dirs import new_run_id
@@ -26,7 +27,8 @@ CONF = Path(__file__).resolve().parents[3] / "conf"
 def denoising_steps(config) -> float:
     """Euler steps of the proposal that starts earliest, ceil(K (1 - t_min)): the batched decoder calls of
     one scene's plan (both CFG branches and all N proposals share each call)."""
-    return float(math.ceil(config.sampling.num_steps * (1 - config.sampling.t_min) - 1e-4))
+    t_min = torch.tensor([[float(config.sampling.t_min)]])  # (1, 1)
+    return float(num_euler_steps(t_min, int(config.sampling.num_steps)).item())
 
 
 COSTS = {"cost/denoising_steps": denoising_steps}  # objectives computed from the trial's config

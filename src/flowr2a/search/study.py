@@ -5,7 +5,7 @@ waiting. A trial whose worker died (its heartbeat stopped for `grace_s`) is fail
 with the same parameters (`RetryHeartbeatStaleTrialCallback`); the failed copy no longer counts, its retry does.
 So a restarted search continues the count, and a killed trial is neither lost nor counted twice. (A worker
 killed in the instant between creating a trial and its first heartbeat leaves a trial Optuna cannot tell
-from a live one; `search.py <name> --fail-running` marks such trials failed once no worker is running.)
+from a live one; `search.py <name> --fail-running` fails and re-queues such trials while no worker runs.)
 
 Workers. Each worker counts and creates its next trial under a file lock beside the run store
 (`<tracking.root>/sweeps/<name>.lock`), so workers never overshoot the budget: on one machine, and across
@@ -94,8 +94,21 @@ def load_study(definition: SearchDefinition, storage: RDBStorage, worker: int = 
 def budget_used(study: optuna.Study) -> int:
     """Trials that count toward the budget (see the module docstring)."""
     trials = study.get_trials(deepcopy=False)
-    retried = {RetryHeartbeatStaleTrialCallback.retried_trial_number(t) for t in trials} - {None}
+    # A retry's history lists every trial it replaces (the original and earlier retries that died too).
+    retried = {n for t in trials for n in RetryHeartbeatStaleTrialCallback.retry_history(t)}
     return sum(1 for t in trials if t.state != TrialState.FAIL or t.number not in retried)
+
+
+def fail_running(study: optuna.Study, storage: RDBStorage) -> list[int]:
+    """Fail every RUNNING trial and re-queue its parameters (for a trial whose worker died before its first
+    heartbeat, which Optuna cannot see as stale); only while no worker runs. Returns the trial numbers."""
+    retry = RetryHeartbeatStaleTrialCallback(max_retry=3)
+    failed = []
+    for trial in study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
+        storage.set_trial_state_values(trial._trial_id, TrialState.FAIL)
+        retry(study, trial)
+        failed.append(trial.number)
+    return failed
 
 
 def run_worker(study: optuna.Study, objective, budget: int, lock_path: Path, poll_s: float) -> int:
@@ -106,7 +119,8 @@ def run_worker(study: optuna.Study, objective, budget: int, lock_path: Path, pol
         lock.enter_context(exclusive(lock_path))
         try:
             fail_stale_trials(study)  # dead workers' trials: failed and re-queued (same parameters)
-            if budget_used(study) >= budget:
+            waiting = study.get_trials(deepcopy=False, states=(TrialState.WAITING,))
+            if budget_used(study) >= budget and not waiting:  # a queued retry is inside the budget: run it
                 if not study.get_trials(deepcopy=False, states=(TrialState.RUNNING,)):
                     return ran
                 lock.close()

@@ -4,8 +4,9 @@ and run fingerprints, git revision and dirty flag, seed, library versions), when
 (trained here, resumed from another run's checkpoint, or reused from a run with the same training
 fingerprint) and its final metrics. Lightning's CSV logs sit beside it in `logs/`.
 
-The file is created with an exclusive open (a second run can never take over a folder) and every update
-rewrites it atomically, so a crash leaves the previous complete version, never half a file.
+The file is created whole by a hard link that fails if the name exists (a second run can never take over a
+folder, and a reader never sees half a record), and every update rewrites it atomically, so a crash leaves
+the previous complete version.
 """
 
 from __future__ import annotations
@@ -62,8 +63,12 @@ class RunRecord:
             "config": OmegaConf.to_container(cfg, resolve=True),
         }
         path = run_dir / RECORD_NAME
-        with open(path, "x") as f:  # exclusive: FileExistsError if any run wrote here first
-            json.dump(data, f, indent=2)
+        staged = run_dir / f".{RECORD_NAME}.new{os.getpid()}"
+        staged.write_text(json.dumps(data, indent=2))
+        try:  # a hard link appears whole or not at all, and fails if any run wrote here first
+            os.link(staged, path)
+        finally:
+            staged.unlink()
         return cls(path, data)
 
     def update(self, **fields) -> None:

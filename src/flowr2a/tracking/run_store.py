@@ -28,7 +28,11 @@ def read_record(path: Path) -> dict:
         raise CorruptRecordError(
             f"run record {path} cannot be read ({error}); move it out of the run store or repair it"
         ) from error
-    missing = [key for key in REQUIRED if not isinstance(data, dict) or key not in data]
+    if not isinstance(data, dict):
+        raise CorruptRecordError(
+            f"run record {path} is not a JSON object; move it out of the run store or repair it"
+        )
+    missing = [key for key in REQUIRED if key not in data]
     if missing or data["status"] not in STATUSES:
         raise CorruptRecordError(
             f"run record {path} lacks {missing} or has status {data.get('status')!r} (allowed: {STATUSES}); "
@@ -67,6 +71,7 @@ class RunStore:
         failed; its model is still whole). Runs that reused a model are not sources: they point to one."""
         for record in reversed(self.records):
             training = record.get("training") or {}
+            # `continued` (from a checkpoint the user gave) may mix configs: never a source.
             trained_here = training.get("status") in ("trained", "resumed") and training.get("done")
             if record["training_fingerprint"] == training_fingerprint and trained_here:
                 checkpoint = Path(training["checkpoint"])

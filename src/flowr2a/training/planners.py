@@ -103,6 +103,7 @@ def check_kind(kind: str) -> str:
 def override_key(override: str) -> str:
     """The config key of a Hydra command-line override: `+a.b=1`, `++a.b=1`, `~a.b`, `a/b=c` -> `a.b`."""
     key = override.split("=", 1)[0].lstrip("+~")
+    key = key.split("@", 1)[1] if "@" in key else key  # group@package=option sets the package's node
     return key.replace("/", ".")
 
 
