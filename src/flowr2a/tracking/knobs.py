@@ -24,9 +24,6 @@ BOOKKEEPING = ("num_workers", "threads", "label_workers", "resume", "logger", "t
 # Nested keys moved out of a training node: (node, key, "inference" | "bookkeeping").
 MOVED = (
     ("data", "root", "bookkeeping"),
-    ("data", "verify_checksums", "bookkeeping"),
-    ("trainer", "log_every_n_steps", "bookkeeping"),
-    ("stage2_sampling", "score_weights", "bookkeeping"),  # stage 2 samples proposals, it never ranks them
     ("model", "inference_weights", "inference"),  # Hydra-MDP's aggregation weights
     ("model", "inference_noise_timestep", "inference"),  # DiffusionDrive's truncated-diffusion start
     ("model", "inference_timesteps", "inference"),  # and its denoising steps
