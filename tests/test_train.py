@@ -11,30 +11,15 @@ from pathlib import Path
 
 import pytest
 import torch
+from conftest import TINY_RUN
 from hydra import compose, initialize_config_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import train  # noqa: E402  (the entry point lives at the repository root)
 
-TINY = [
-    "data.train.num_logs=3",
-    "data.val.num_logs=1",
-    "data.test.num_logs=1",
-    "vocab.size=256",
-    "vocab.source_logs=2",
-    "vocab.holdout_logs=1",
-    "stages.stage1_epochs=1",
-    "stages.stage2_epochs=1",
-    "stages.stage2_vocab_draws=3",
-    "stages.stage2_scene_fraction=0.5",
-    "batch_size=4",
-    "sampling.num_proposals=4",
-    "sampling.num_steps=4",
-    "stage2_sampling.num_proposals=4",
-    "stage2_sampling.num_steps=4",
-    "evaluation.batch_size=4",
-]
+# The shared tiny job (conftest.py) with the default latency scenes and scoring pool.
+TINY = [o for o in TINY_RUN if not o.startswith(("evaluation.latency_scenes", "label_workers"))]
 
 
 def composed(*overrides: str):
