@@ -62,16 +62,20 @@ def reward_target(results: GridResults, path: Path) -> Path:
     return finish(figure, axes, path, missing)
 
 
-def cfg_scale(results: GridResults, path: Path) -> Path:
+def scores_over(results: GridResults, path: Path, key: str, **labels) -> Path:
+    """PDMS, EP and TTC (mean +- std over seeds) against the swept config `key`."""
     figure, axes = new_figure(1)
     missing = []
     for label, metric in SCORES:
-        missing += curve(axes[0], results, results.settings(), lambda s: float(param(s, "sampling.cfg_scale")),
+        missing += curve(axes[0], results, results.settings(), lambda s: float(param(s, key)),
                          f"selected@all/{metric}", label)  # fmt: skip
-    axes[0].set(
-        xlabel="CFG scale w", ylabel="score x 100 (single proposal)", title="classifier-free guidance"
-    )
+    axes[0].set(**labels)
     return finish(figure, axes, path, missing)
+
+
+def cfg_scale(results: GridResults, path: Path) -> Path:
+    return scores_over(results, path, "sampling.cfg_scale", xlabel="CFG scale w",
+                       ylabel="score x 100 (single proposal)", title="classifier-free guidance")  # fmt: skip
 
 
 def selector_effect(results: GridResults, path: Path, counts=(1, 2, 4, 8, 16, 32, 60)) -> Path:
@@ -129,14 +133,8 @@ def sampling_space(results: GridResults, path: Path) -> Path:
 
 
 def objective_balance(results: GridResults, path: Path) -> Path:
-    figure, axes = new_figure(1)
-    missing = []
-    for label, metric in SCORES:
-        missing += curve(axes[0], results, results.settings(), lambda s: float(param(s, "sampling.s_min")),
-                         f"selected@all/{metric}", label)  # fmt: skip
-    axes[0].set(xlabel="s_min of r_high ~ U[s_min, s_min + 0.05]", ylabel="score x 100 (16 proposals)",
-                title="inference-time objective balancing")  # fmt: skip
-    return finish(figure, axes, path, missing)
+    return scores_over(results, path, "sampling.s_min", xlabel="s_min of r_high ~ U[s_min, s_min + 0.05]",
+                       ylabel="score x 100 (16 proposals)", title="inference-time objective balancing")  # fmt: skip
 
 
 def topk_comparison(results: GridResults, path: Path) -> Path:
