@@ -1,7 +1,7 @@
-"""The baseline planners (Transfuser, Hydra-MDP, DiffusionDrive) in FlowR2A's framework: built from the composed
-config, trained on the shared data module, evaluated by the shared evaluation; their own parts checked on
-hand-made inputs (Hydra-MDP's aggregation and imitation target, DiffusionDrive's anchors and its
-winner-takes-all loss); FlowR2A-only overrides refused."""
+"""The baseline planners (Transfuser, Hydra-MDP, DiffusionDrive, iPad) in FlowR2A's framework: built from the
+composed config, trained on the shared data module, evaluated by the shared evaluation; their own parts
+checked on hand-made inputs (Hydra-MDP's aggregation and imitation target, DiffusionDrive's anchors and its
+winner-takes-all loss, iPad's refinement loss and online labels); FlowR2A-only overrides refused."""
 
 from __future__ import annotations
 
@@ -13,6 +13,7 @@ import lightning as L
 import numpy as np
 import pytest
 import torch
+import torch.nn.functional as F
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
@@ -29,9 +30,13 @@ from flowr2a.models.diffusiondrive import (  # noqa: E402
     trajectory_losses,
 )
 from flowr2a.models.hydra_mdp import aggregate_scores, imitation_target  # noqa: E402
+from flowr2a.models.ipad import IPadConfig, refinement_loss, winner_takes_all_l1  # noqa: E402
+from flowr2a.reports.results import parameter_count  # noqa: E402
+from flowr2a.sim.scorer import score  # noqa: E402
+from flowr2a.training.online_labels import label_online  # noqa: E402
 from flowr2a.training.planners import PLANNER_CLASSES, check_overrides, planner_module  # noqa: E402
 
-BASELINES = ("transfuser", "hydra_mdp", "diffusiondrive")
+BASELINES = ("transfuser", "hydra_mdp", "diffusiondrive", "ipad")
 # 6 training logs: 24 scenes, enough human trajectories for DiffusionDrive's 20 anchors
 BASELINE_TINY = [*TINY, "data.train.num_logs=6", "stages.stage2_epochs=0", "label_workers=1"]
 
@@ -67,7 +72,9 @@ def first_batch(data, size: int) -> dict[str, torch.Tensor]:
     return next(iter(data.datasets["train"].loader(batch_size=size, shuffle=False)))
 
 
-@pytest.mark.parametrize("kind, count", [("transfuser", 1), ("hydra_mdp", 4), ("diffusiondrive", 20)])
+@pytest.mark.parametrize(
+    "kind, count", [("transfuser", 1), ("hydra_mdp", 4), ("diffusiondrive", 20), ("ipad", 64)]
+)
 def test_outputs_have_the_contract_shapes_and_finite_losses(store, kind, count):
     _, _, data, sampling, _ = store  # TINY: sampling.num_proposals=4
     torch.manual_seed(0)
@@ -130,9 +137,37 @@ def test_tiny_overfit(store, kind):
     elif kind == "hydra_mdp":
         assert final["planner/total"] < 0.3 * history[0]["planner/total"]
         assert final["planner/imi"] < 0.1 * history[0]["planner/imi"]
-    else:
+    elif kind == "diffusiondrive":
         assert final["planner/regression"] < 0.7 * history[0]["planner/regression"]
         assert final["planner/classification"] < 0.5 * history[0]["planner/classification"]
+    else:  # iPad: the refinement reaches the human (its scorer: the next test)
+        assert final["planner/trajectory"] < 0.3 * history[0]["planner/trajectory"]
+
+
+def test_ipad_scorer_learns_the_simulated_pdms_of_its_proposals(store):
+    """The scorer alone trained on fixed proposals (the refinement's tokens computed once) and their
+    simulated PDMS: its prediction approaches the simulated score, proposal by proposal."""
+    _, _, data, _, _ = store
+    torch.manual_seed(0)
+    module = built(store, "ipad")
+    batch = first_batch(data, 2)
+    with torch.no_grad():
+        poses, tokens = module.model.refine(module.model.encode_scene(batch))
+    scenes = data.scenes("train", batch["scene_index"])
+    target = label_online(scenes, poses[-1], data.scorer, names=("pdms",))["pdms"]  # (2, 64)
+    assert target.std() > 0.1 and (target == 0).any()  # a spread of labels: some proposals fail
+
+    def error() -> float:
+        return (module.model.score(tokens)["pdms"].sigmoid() - target).abs().mean().item()
+
+    before = error()
+    optimiser = torch.optim.Adam(module.model.score_head.parameters(), lr=3e-3)
+    for _ in range(300):
+        loss = F.binary_cross_entropy_with_logits(module.model.score(tokens)["pdms"], target)
+        optimiser.zero_grad()
+        loss.backward()
+        optimiser.step()
+    assert error() < 0.5 * before, before
 
 
 # ------------------------------------------------------------------------------------ overrides, kinds
@@ -262,9 +297,54 @@ def test_diffusiondrive_winner_takes_all_picks_the_mode_nearest_the_human():
     assert wrong_class["classification"] > 10 * exact["classification"] / 2  # per layer: exact sums 2 layers
 
 
+# --------------------------------------------------------------------------------------------- iPad
+def test_ipad_refinement_loss_is_the_decayed_sum_of_winner_takes_all_l1():
+    human = torch.zeros(1, 8, 3)
+    proposals = torch.stack([torch.full((8, 3), 2.0), torch.full((8, 3), 0.5), torch.full((8, 3), -1.0)])[
+        None
+    ]
+    assert winner_takes_all_l1(proposals, human).item() == pytest.approx(0.5)  # the nearest one only
+    later = proposals * 0.5  # the next iteration: nearest at 0.25
+    assert refinement_loss([proposals, later], human, decay=0.1).item() == pytest.approx(0.1 * 0.5 + 0.25)
+    assert refinement_loss([later, proposals], human, decay=0.1).item() == pytest.approx(0.1 * 0.25 + 0.5)
+    with pytest.raises(ValueError, match="score_target / sub_scores name \\['speed'\\]; allowed"):
+        IPadConfig(score_target="speed")
+
+
+def test_ipad_labels_are_the_scorer_on_its_own_final_proposals(store, monkeypatch):
+    _, _, data, _, _ = store
+    module = built(store, "ipad")
+    batch = first_batch(data, 2)
+    seen = {}
+    original = module.model.losses
+
+    def spy(poses, logits, labels, human):
+        seen.update(poses=poses, labels=labels)
+        return original(poses, logits, labels, human)
+
+    monkeypatch.setattr(module.model, "losses", spy)
+    losses = module.losses(batch, "train")
+    assert len(seen["poses"]) == 1 + module.model.cfg.iterations  # the initial decode, then each pass
+    for b, scene in enumerate(data.scenes("train", batch["scene_index"])):
+        expected = score(scene, seen["poses"][-1][b].detach().double().numpy(), data.scorer)
+        assert np.allclose(seen["labels"]["pdms"][b].numpy(), expected.pdms, atol=1e-6)
+        assert np.array_equal(seen["labels"]["ego_area"][b].numpy(), expected.ego_area.astype(np.float32))
+    assert losses["planner/sub_scores"] > 0 and module.model.cfg.sub_score_weight == 0.0
+    total = losses["planner/trajectory"] + losses["planner/score"] + 2.0 * losses["planner/ego_area"]
+    assert losses["planner/total"].item() == pytest.approx(total.item(), rel=1e-6)
+
+
+def test_ipad_needs_its_data_module_for_the_online_labels(store):
+    overrides, _, data, _, _ = store
+    module = planner_module(composed(*overrides, "model=ipad"))
+    with pytest.raises(RuntimeError, match="labels its proposals online"):
+        module.losses(first_batch(data, 1), "train")
+
+
 # ------------------------------------------------------------------- fit, checkpoint, evaluation, latency
-@pytest.mark.parametrize("kind", ["hydra_mdp", "diffusiondrive"])
+@pytest.mark.parametrize("kind", ["hydra_mdp", "diffusiondrive", "ipad"])
 def test_fit_saves_the_data_it_took_in_the_checkpoint(store, kind, tmp_path):
+    """iPad takes no data into the model (it labels online, train and val scenes); its checkpoint reloads."""
     overrides, _job, data, sampling, _evaluation = store
     module = planner_module(composed(*overrides, f"model={kind}"))
     trainer = L.Trainer(max_epochs=module.total_epochs, limit_train_batches=2, limit_val_batches=1, logger=False,
@@ -274,14 +354,17 @@ def test_fit_saves_the_data_it_took_in_the_checkpoint(store, kind, tmp_path):
     assert trainer.current_epoch == 1 and trainer.global_step == 2
     trainer.save_checkpoint(tmp_path / "last.ckpt")
     loaded = PLANNER_CLASSES[kind].load_from_checkpoint(tmp_path / "last.ckpt", map_location="cpu")
-    buffer = "vocabulary" if kind == "hydra_mdp" else "anchors"
-    assert torch.equal(getattr(loaded.model, buffer), getattr(module.model, buffer))
-    expected = (
-        data.vocabulary_poses()
-        if kind == "hydra_mdp"
-        else kmeans_anchors(data.human_trajectories(), 20, 30, 0)
-    )
-    assert np.array_equal(getattr(loaded.model, buffer).numpy(), expected)
+    trainable = sum(p.numel() for p in module.parameters())  # the report's cost table counts the same
+    assert parameter_count(str(tmp_path / "last.ckpt"), kind) == trainable
+    if kind != "ipad":
+        buffer = "vocabulary" if kind == "hydra_mdp" else "anchors"
+        assert torch.equal(getattr(loaded.model, buffer), getattr(module.model, buffer))
+        expected = (
+            data.vocabulary_poses()
+            if kind == "hydra_mdp"
+            else kmeans_anchors(data.human_trajectories(), 20, 30, 0)
+        )
+        assert np.array_equal(getattr(loaded.model, buffer).numpy(), expected)
     batch = first_batch(data, 2)
     loaded.eval(), module.eval()
     a = loaded.model.propose(loaded.model.encode_scene(batch), sampling, torch.Generator().manual_seed(1))
@@ -292,7 +375,7 @@ def test_fit_saves_the_data_it_took_in_the_checkpoint(store, kind, tmp_path):
 @pytest.mark.parametrize(
     "kind, steps",
     [("transfuser", ("perception", "selection")), ("hydra_mdp", ("perception", "scorer")),
-     ("diffusiondrive", ("perception", "denoising"))],
+     ("diffusiondrive", ("perception", "denoising")), ("ipad", ("perception", "refinement"))],
 )  # fmt: skip
 def test_evaluation_scores_each_baseline_and_times_its_own_steps(store, kind, steps):
     _overrides, job, data, sampling, evaluation = store

@@ -36,12 +36,16 @@ SCORES = (
 )
 
 
-def write(root: Path, name: str, point, status: str, pdms: float, planner: str = "flowr2a") -> None:
+def write(
+    root: Path, name: str, point, status: str, pdms: float, planner: str = "flowr2a", training=None
+) -> None:
     metrics = {f"selected@{k}/{m}": pdms for k in ("all", "1", "4") for m in SCORES}
-    metrics |= {"proposals/pdms_mean": pdms - 0.1, "proposals/pdms_std": 0.2, "proposals/count": 64.0}
+    metrics |= {"proposals/pdms_mean": pdms - 0.1, "proposals/pdms_std": 0.2, "proposals/count": 64.0,
+                "latency/total_ms": 10.0 + point.seed}  # fmt: skip
     record = {"run_id": name, "status": status, "started": name, "training_fingerprint": "t",
               "run_fingerprint": point.run_fingerprint, "planner": planner, "grid": point.grid,
-              "config": {"seed": point.seed}, "metrics": metrics}  # fmt: skip
+              "config": {"seed": point.seed}, "metrics": metrics, "evaluation_seconds": 30.0,
+              "training": training or {"status": "trained", "seconds": 100.0 * (1 + point.seed)}}  # fmt: skip
     (root / name).mkdir(parents=True)
     (root / name / "run.json").write_text(json.dumps(record))
 
@@ -59,14 +63,13 @@ def store(tmp_path_factory):
         write(root, f"t4_{i:02d}", point, "done", base + 0.02 * point.seed)
     for i, point in enumerate(grid_points("table1")):
         model = dict(point.params)["model"]
-        write(
-            root,
-            f"t1_{i:02d}",
-            point,
-            "done",
-            0.7 + 0.01 * point.seed,
-            "flowr2a" if model == "default" else model,
-        )
+        # FlowR2A's seed 0 reuses the model of a run outside the grid (trained in 500 s)
+        reused = model == "default" and point.seed == 0
+        training = {"status": "reused", "from_run": "elsewhere", "seconds": 0.0} if reused else None
+        planner = "flowr2a" if model == "default" else model
+        write(root, f"t1_{i:02d}", point, "done", 0.7 + 0.01 * point.seed, planner, training)
+    other = grid_points("table4")[0]
+    write(root, "elsewhere", other, "done", 0.5, training={"status": "trained", "seconds": 500.0})
     return root
 
 
@@ -110,8 +113,24 @@ def test_the_baselines_are_rows_of_table_1(reported):
         for line in table1
         if line.startswith("| ") and line.split("|")[1].strip()
     }
-    assert set(rows) == {"FlowR2A (N=60)", "Transfuser (1)", "Hydra-MDP (V)", "DiffusionDrive (20)"}
+    assert set(rows) == {
+        "FlowR2A (N=60)",
+        "Transfuser (1)",
+        "Hydra-MDP (V)",
+        "DiffusionDrive (20)",
+        "iPad (64)",
+    }
     assert all("71.0 ± 1.0" in line and "missing" not in line for line in rows.values())
+
+
+def test_the_cost_table_counts_the_training_of_a_reused_model_where_it_was_trained(reported):
+    lines = (reported / "table1_cost.md").read_text().splitlines()
+    rows = {line.split("|")[1].strip(): [c.strip() for c in line.split("|")[2:-1]] for line in lines[4:]}
+    assert len(rows) == 5
+    # seeds 0, 1, 2 trained in 100, 200, 300 s; FlowR2A's seed 0 reused a 500 s training
+    assert rows["Transfuser (1)"][:3] == ["200 ± 100", "30 ± 0", "11.0 ± 1.0"]
+    assert rows["FlowR2A (N=60)"][0] == "333 ± 153"
+    assert all(r[3] == "missing" for r in rows.values())  # no checkpoints in the fixture store
 
 
 def test_a_run_with_another_knob_is_not_a_cell(store, tmp_path):

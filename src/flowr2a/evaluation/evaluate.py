@@ -66,7 +66,7 @@ def scene_records(scene, proposals, scores, anchor, cfg: EvaluationConfig, score
 
 
 PLANNER_NAMES = {"flowr2a": "FlowR2A", "transfuser": "Transfuser", "hydra_mdp": "Hydra-MDP",
-                 "diffusiondrive": "DiffusionDrive"}  # fmt: skip
+                 "diffusiondrive": "DiffusionDrive", "ipad": "iPad"}  # fmt: skip
 
 
 def results_table(metrics: dict[str, float], planner: str = "flowr2a") -> str:

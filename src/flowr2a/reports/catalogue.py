@@ -8,8 +8,8 @@ REWARD_CELLS = {"reward_score_only": "Score-only", "reward_sub_rewards": "+Sub-r
                 "reward_per_timestep": "+Per-timestep"}  # fmt: skip
 SIGMA_CELLS = {"sigma_0": "σ=0", "sigma_002": "σ=0.02", "reward_per_timestep": "σ=0.05"}  # noqa: RUF001
 PLANNERS = {"default": "FlowR2A", "transfuser": "Transfuser", "hydra_mdp": "Hydra-MDP",
-            "diffusiondrive": "DiffusionDrive"}  # fmt: skip
-PROPOSALS = {"default": "N=60", "transfuser": "1", "hydra_mdp": "V", "diffusiondrive": "20"}
+            "diffusiondrive": "DiffusionDrive", "ipad": "iPad"}  # fmt: skip
+PROPOSALS = {"default": "N=60", "transfuser": "1", "hydra_mdp": "V", "diffusiondrive": "20", "ipad": "64"}
 
 V1 = tuple(Column(label, f"selected@all/{m}") for label, m in
            (("NC", "nc_v1"), ("DAC", "dac"), ("TTC", "ttc_v1"), ("C", "c"), ("EP", "ep_v1"), ("PDMS", "pdms")))  # fmt: skip
@@ -47,6 +47,11 @@ TABLES = (
               SINGLE, transpose=True, **in_order("cell", SIGMA_CELLS)),
     TableSpec("table1_planners", "Table 1: planners on the test split (proposals in brackets; v1 and v2 scores)",
               "table1", (*V1, *V2), settings=planner_label, order=lambda p: list(PLANNERS).index(param(p, "model"))),
+    TableSpec("table1_cost", "Table 1 (cost): training and evaluation wall time (s, this machine), one-scene "
+              "planning latency (ms) and trainable parameters (M) of each planner", "table1",
+              (Column("Training (s)", "cost/training_seconds", 1.0, 0), Column("Evaluation (s)", "cost/evaluation_seconds", 1.0, 0),
+               Column("Latency (ms)", "latency/total_ms", 1.0), Column("Parameters (M)", "cost/parameters_m", 1.0, 2)),
+              settings=planner_label, order=lambda p: list(PLANNERS).index(param(p, "model"))),
     TableSpec("table3_proposal_quality", "Table 3: proposal quality, the pick among 1, 4 and all 64 proposals, "
               "and mean / std over all proposals", "proposal_quality",
               (*(Column(f"{m.upper()}@{k}", f"selected@{k}/{m}") for m in ("pdms", "ep", "ttc") for k in (1, 4, "all")),

@@ -1,4 +1,4 @@
-"""The LightningModules of the baseline planners (Transfuser, Hydra-MDP, DiffusionDrive): each wires its plain
+"""The LightningModules of the baseline planners (Transfuser, Hydra-MDP, DiffusionDrive, iPad): each wires its plain
 torch model (`flowr2a.models.<name>`) to Lightning with the same perception losses (`losses.perception`),
 the same AdamW + warm-up-cosine schedule (`optim`) and the same data module as FlowR2A.
 
@@ -6,7 +6,7 @@ A baseline has one training stage: it trains for `epochs` (= stages.stage1_epoch
 what the Trainer's max_epochs must be; FlowR2A's stage 2 does not apply. What a model needs from the data
 (the vocabulary, the train split's human trajectories, the labels of the whole vocabulary) it takes from
 `trainer.datamodule` (a DenseRewardDataModule) in `setup`, which Lightning calls after the data module's
-own setup and before any loader is built.
+own setup and before any loader is built; iPad keeps the data module to label its proposals online.
 """
 
 from __future__ import annotations
@@ -25,9 +25,11 @@ from flowr2a.models.hydra_mdp import (
     check_inference_weights,
     imitation_target,
 )
+from flowr2a.models.ipad import IPad, IPadConfig
 from flowr2a.models.perception_losses import PerceptionLossWeights, perception_losses
 from flowr2a.models.transfuser import Transfuser, TransfuserConfig
 from flowr2a.training.flowr2a_module import OptimConfig, warmup_cosine
+from flowr2a.training.online_labels import label_online
 
 
 class BaselineModule(L.LightningModule):
@@ -67,28 +69,28 @@ class BaselineModule(L.LightningModule):
         """Take what the model needs from the DenseRewardDataModule `data` (set up); `fit`: before training."""
 
     # ----------------------------------------------------------------------------------- losses
-    def planner_losses(self, features, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        """The planner's own loss terms, with their weighted sum under `total`."""
+    def planner_losses(self, features, batch: dict[str, torch.Tensor], split: str) -> dict[str, torch.Tensor]:
+        """The planner's own loss terms on a batch of `split`, with their weighted sum under `total`."""
         raise NotImplementedError
 
-    def losses(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
+    def losses(self, batch: dict[str, torch.Tensor], split: str = "train") -> dict[str, torch.Tensor]:
         features = self.model.encode_scene(batch)
         out = {
             f"perception/{k}": v
             for k, v in perception_losses(features, batch, self.perception_weights).items()
         }
-        planner = self.planner_losses(features, batch)
+        planner = self.planner_losses(features, batch, split)
         out.update({f"planner/{k}": v for k, v in planner.items()})
         out["total"] = out["perception/total"] + planner["total"]
         return out
 
     def training_step(self, batch, batch_index):
-        losses = self.losses(batch)
+        losses = self.losses(batch, "train")
         self._log(losses, "train", len(batch["scene_index"]))
         return losses["total"]
 
     def validation_step(self, batch, batch_index):
-        self._log(self.losses(batch), "val", len(batch["scene_index"]))
+        self._log(self.losses(batch, "val"), "val", len(batch["scene_index"]))
 
     def _log(self, losses: dict[str, torch.Tensor], split: str, batch_size: int) -> None:
         self.log_dict({f"{split}/{k}": v for k, v in losses.items()}, batch_size=batch_size)
@@ -117,7 +119,7 @@ class TransfuserModule(BaselineModule):
         super().__init__(model, features, vocab, perception_losses, optim, epochs)
         self.model = Transfuser(TransfuserConfig.from_dict(model, self.features_cfg))
 
-    def planner_losses(self, features, batch):
+    def planner_losses(self, features, batch, split):
         return {"total": features.anchor.new_zeros(())}
 
 
@@ -142,7 +144,7 @@ class HydraMDPModule(BaselineModule):
             check_inference_weights(weights, tuple(self.model.cfg.score_heads))
             self.model.set_inference_weights(weights)
 
-    def planner_losses(self, features, batch):
+    def planner_losses(self, features, batch, split):
         cfg = self.model.cfg
         num_vocab = cfg.num_vocab
         entries = None  # the whole vocabulary, or GTRS-Dense's random share of it per step
@@ -188,6 +190,32 @@ class DiffusionDriveModule(BaselineModule):
         if knobs:
             self.model.set_inference_steps(**knobs)
 
-    def planner_losses(self, features, batch):
+    def planner_losses(self, features, batch, split):
         predictions = self.model.training_predictions(features)
         return self.model.losses(predictions, batch["target/human_poses"].float())
+
+
+class IPadModule(BaselineModule):
+    """iPad: the refinement's winner-takes-all L1 plus its scorer's BCE against online labels of its own
+    final proposals, simulated by our scorer on the batch's scenes (`flowr2a.models.ipad`)."""
+
+    def __init__(
+        self, model: dict, features: dict, vocab: dict, perception_losses: dict, optim: dict, epochs: int
+    ):
+        super().__init__(model, features, vocab, perception_losses, optim, epochs)
+        self.model = IPad(IPadConfig.from_dict(model, self.features_cfg))
+        self.online_data = None  # the DenseRewardDataModule: scenes, scorer and pool of the online labels
+
+    def attach_data(self, data, fit: bool) -> None:
+        self.online_data = data
+
+    def planner_losses(self, features, batch, split):
+        if self.online_data is None:
+            raise RuntimeError("IPadModule labels its proposals online: attach_data(datamodule) first")
+        poses, tokens = self.model.refine(features)  # (B, K, P, 3) per decode, (B, K*P, D)
+        scenes = self.online_data.scenes(split, batch["scene_index"])
+        labels = label_online(
+            scenes, poses[-1], self.online_data.scorer, self.online_data.scene_pool, self.model.cfg.labels
+        )  # (B, K) each, ego_area (B, K, P, 2)
+        logits = self.model.score(tokens)
+        return self.model.losses(poses, logits, labels, batch["target/human_poses"].float())

@@ -1,5 +1,6 @@
-"""Stage-2 labels made during training: the decoder's own proposals (and the vocabulary draws mixed with
-them) simulated and scored by our scorer, as the evaluation will score the selector's pick.
+"""Labels made during training: a model's own proposals (FlowR2A's stage 2, with the vocabulary draws mixed
+with them; iPad's refined proposals) simulated and scored by our scorer, as the evaluation will score the
+pick.
 
 Every trajectory of a scene is labeled in one scorer call with the evaluation's scorer config (EP
 normalised pairwise against the reference plan, as NAVSIM evaluates), so proposals and vocabulary draws
@@ -24,21 +25,28 @@ from flowr2a.world.scene import Scene
 STAGE2_LABELS = ("nc", "dac", "ep", "hc", "ttc_time", "ego_area")
 
 
-def scene_labels(scene: Scene, trajectories: np.ndarray, scorer: ScorerConfig) -> dict[str, np.ndarray]:
-    """Labels of one scene's (P, 8, 3) trajectories: nc, dac, ep, hc (P,); ttc_time (P, 40); ego_area (P, 8, 2)."""
+def scene_labels(
+    scene: Scene, trajectories: np.ndarray, scorer: ScorerConfig, names: tuple[str, ...] = STAGE2_LABELS
+) -> dict[str, np.ndarray]:
+    """Labels `names` (fields of flowr2a.sim.result.ScoreResult) of one scene's (P, 8, 3) trajectories; by
+    default nc, dac, ep, hc (P,); ttc_time (P, 40); ego_area (P, 8, 2)."""
     result = score(scene, trajectories, scorer)
-    return {name: np.asarray(getattr(result, name)) for name in STAGE2_LABELS}
+    return {name: np.asarray(getattr(result, name)) for name in names}
 
 
 def label_online(
-    scenes: list[Scene], trajectories: Tensor, scorer: ScorerConfig, pool: ScenePool | None = None
+    scenes: list[Scene],
+    trajectories: Tensor,
+    scorer: ScorerConfig,
+    pool: ScenePool | None = None,
+    names: tuple[str, ...] = STAGE2_LABELS,
 ) -> dict[str, Tensor]:
     """Labels (B, P, ...) of `trajectories` (B, P, 8, 3) ego frame, one scorer call per scene."""
     arrays = list(trajectories.detach().double().cpu().numpy())  # B x (P, 8, 3)
-    per_scene = (pool or ScenePool(1)).map(scene_labels, scenes, arrays, repeat(scorer))
+    per_scene = (pool or ScenePool(1)).map(scene_labels, scenes, arrays, repeat(scorer), repeat(names))
     return {
         name: torch.from_numpy(np.stack([labels[name] for labels in per_scene]))
         .float()
         .to(trajectories.device)
-        for name in STAGE2_LABELS
+        for name in names
     }

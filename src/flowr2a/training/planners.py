@@ -7,7 +7,12 @@ import lightning as L
 from omegaconf import DictConfig
 
 from flowr2a.config_utils import plain
-from flowr2a.training.baseline_modules import DiffusionDriveModule, HydraMDPModule, TransfuserModule
+from flowr2a.training.baseline_modules import (
+    DiffusionDriveModule,
+    HydraMDPModule,
+    IPadModule,
+    TransfuserModule,
+)
 from flowr2a.training.flowr2a_module import FlowR2AModule
 
 
@@ -50,11 +55,16 @@ def diffusiondrive_module(cfg: DictConfig) -> DiffusionDriveModule:
     return DiffusionDriveModule(**baseline_arguments(cfg))
 
 
+def ipad_module(cfg: DictConfig) -> IPadModule:
+    return IPadModule(**baseline_arguments(cfg))
+
+
 PLANNERS = {
     "flowr2a": flowr2a_module,
     "transfuser": transfuser_module,
     "hydra_mdp": hydra_mdp_module,
     "diffusiondrive": diffusiondrive_module,
+    "ipad": ipad_module,
 }
 # What evaluate.py loads a checkpoint of each kind with (`PLANNER_CLASSES[kind].load_from_checkpoint`).
 PLANNER_CLASSES: dict[str, type[L.LightningModule]] = {
@@ -62,6 +72,7 @@ PLANNER_CLASSES: dict[str, type[L.LightningModule]] = {
     "transfuser": TransfuserModule,
     "hydra_mdp": HydraMDPModule,
     "diffusiondrive": DiffusionDriveModule,
+    "ipad": IPadModule,
 }
 
 # Config keys (a key or the prefix of its dotted children) that only FlowR2A reads; the baselines share
