@@ -3,6 +3,7 @@
 python report.py                                   # outputs/runs -> reports/paper (overwrites the report)
 python report.py --root /shared/runs --out reports/cluster -- data=paper vocab=paper model=paper
 python report.py --no-qualitative                  # tables and curves only (no checkpoint is loaded)
+python report.py --grids table1,proposal_quality   # only these grids' entries; the index keeps the others
 
 Each table and figure is made of the finished runs of one named grid (conf/grid/), found by the run
 fingerprint each grid point must have, so a run counts wherever it came from and a missing one shows as
@@ -49,9 +50,41 @@ def arguments(argv=None) -> argparse.Namespace:
         "--no-qualitative", action="store_true", help="skip the BEV figures (they load checkpoints)"
     )
     parser.add_argument("--scenes", default="0,40,80,120", help="test scene indices of the BEV figures")
+    parser.add_argument(
+        "--grids",
+        default=None,
+        help="comma-separated grids to regenerate; the other entries of an existing report are kept as they are",
+    )
     args = parser.parse_args(argv[:split])
     args.overrides = argv[split + 1 :]
+    args.grids = selected_grids(args.grids)
     return args
+
+
+def report_grids() -> tuple[str, ...]:
+    """Every grid some table or figure is made of, in report order."""
+    grids = [spec.grid for spec in TABLES] + [grid for _, grid, _, _ in FIGURES]
+    return tuple(dict.fromkeys(grids))
+
+
+def selected_grids(value: str | None) -> frozenset[str]:
+    if value is None:
+        return frozenset(report_grids())
+    names = [name.strip() for name in value.split(",") if name.strip()]
+    unknown = [name for name in names if name not in report_grids()]
+    if unknown or not names:
+        raise SystemExit(
+            f"--grids {value!r}: unknown grid(s) {unknown}; allowed: {', '.join(report_grids())}"
+        )
+    return frozenset(names)
+
+
+def kept_rows(readme: Path) -> dict[str, str]:
+    """The rows of an existing index, by file name (`| [file](file) | ...`)."""
+    if not readme.is_file():
+        return {}
+    rows = [line for line in readme.read_text().splitlines() if line.startswith("| [")]
+    return {row[3 : row.index("]")]: row for row in rows}
 
 
 def missing_line(results: GridResults) -> str:
@@ -85,16 +118,24 @@ def qualitative(store: RunStore, base: list[str], out: Path, scenes: list[int]) 
     return made
 
 
-def index(entries: list[tuple[str, str, str, str]], args) -> str:
+def index(entries: list[tuple[str, str, str, str]], args, previous: dict[str, str]) -> str:
+    """The README of the report: one row per entry made now; with --grids, the rows of the other grids'
+    entries stay as the previous index had them, and every row keeps its place."""
     extra = (" " + " ".join(args.overrides)) if args.overrides else ""
-    report = f"python report.py --root {args.root} --out {args.out}" + (
+    grids = "" if args.grids == frozenset(report_grids()) else f" --grids {','.join(sorted(args.grids))}"
+    report = f"python report.py --root {args.root} --out {args.out}{grids}" + (
         f" -- {' '.join(args.overrides)}" if args.overrides else ""
     )
-    lines = ["# Paper tables and figures", "", f"Regenerated from the run store `{args.root}` by `{report}`.",
+    kept = "; the rows of other grids are kept from an earlier report" if grids else ""
+    lines = ["# Paper tables and figures", "", f"Regenerated from the run store `{args.root}` by `{report}`{kept}.",
              "Each entry is made of the finished runs of one grid; run the grid first (it skips what is done).", "",
              "| file | shows | runs from | status |", "|---|---|---|---|"]  # fmt: skip
-    for file, grid, shows, status in entries:
-        lines.append(f"| [{file}]({file}) | {shows} | `python train.py -m grid={grid}{extra}` | {status} |")
+    made = {
+        file: f"| [{file}]({file}) | {shows} | `python train.py -m grid={grid}{extra}` | {status} |"
+        for file, grid, shows, status in entries
+    }
+    rows = {**previous, **made} if grids else made  # a dict keeps the first place of a key it updates
+    lines += list(rows.values())
     return "\n".join(lines) + "\n"
 
 
@@ -103,6 +144,7 @@ def main(argv=None) -> None:
     store = RunStore(Path(args.root))  # every record read and checked first; a corrupt one is an error
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    previous = kept_rows(out / "README.md")
     entries, cache = [], {}
 
     def results_of(grid: str) -> GridResults:
@@ -110,7 +152,7 @@ def main(argv=None) -> None:
             cache[grid] = GridResults(store, grid_points(grid, args.overrides))
         return cache[grid]
 
-    for spec in TABLES:
+    for spec in (spec for spec in TABLES if spec.grid in args.grids):
         results = results_of(spec.grid)
         (out / f"{spec.name}.md").write_text(markdown(spec, results))
         (out / f"{spec.name}.tex").write_text(latex(spec, results))
@@ -122,14 +164,14 @@ def main(argv=None) -> None:
                 missing_line(results),
             )
         )
-    for file, grid, draw, shows in FIGURES:
+    for file, grid, draw, shows in (figure for figure in FIGURES if figure[1] in args.grids):
         draw(results_of(grid), out / file)
         entries.append((file, grid, shows, missing_line(results_of(grid))))
-    if not args.no_qualitative:
+    if not args.no_qualitative and "proposal_quality" in args.grids:
         scenes = [int(s) for s in args.scenes.split(",")]
         for file, grid, shows in qualitative(store, args.overrides, out, scenes):
             entries.append((file, grid, shows, "seed 0 of each planner"))
-    (out / "README.md").write_text(index(entries, args))
+    (out / "README.md").write_text(index(entries, args, previous))
     print(f"{len(entries)} tables and figures -> {out} (from {len(store.records)} records)")
 
 

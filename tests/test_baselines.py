@@ -309,12 +309,16 @@ def test_ipad_refinement_loss_is_the_decayed_sum_of_winner_takes_all_l1():
     assert refinement_loss([later, proposals], human, decay=0.1).item() == pytest.approx(0.1 * 0.25 + 0.5)
     with pytest.raises(ValueError, match="score_target / sub_scores name \\['speed'\\]; allowed"):
         IPadConfig(score_target="speed")
+    assert [IPadConfig(online_label_fraction=f).labeled_scenes(16) for f in (0.01, 0.25, 1.0)] == [1, 4, 16]
+    with pytest.raises(ValueError, match="online_label_fraction=0.0 must be in"):
+        IPadConfig(online_label_fraction=0.0)
 
 
 def test_ipad_labels_are_the_scorer_on_its_own_final_proposals(store, monkeypatch):
+    """Of a batch of 4, online_label_fraction 0.5 simulates the first 2 scenes; the WTA loss sees all 4."""
     _, _, data, _, _ = store
-    module = built(store, "ipad")
-    batch = first_batch(data, 2)
+    module = built(store, "ipad", "model.online_label_fraction=0.5")
+    batch = first_batch(data, 4)
     seen = {}
     original = module.model.losses
 
@@ -325,7 +329,8 @@ def test_ipad_labels_are_the_scorer_on_its_own_final_proposals(store, monkeypatc
     monkeypatch.setattr(module.model, "losses", spy)
     losses = module.losses(batch, "train")
     assert len(seen["poses"]) == 1 + module.model.cfg.iterations  # the initial decode, then each pass
-    for b, scene in enumerate(data.scenes("train", batch["scene_index"])):
+    assert seen["poses"][-1].shape[0] == 4 and seen["labels"]["pdms"].shape == (2, 64)
+    for b, scene in enumerate(data.scenes("train", batch["scene_index"][:2])):
         expected = score(scene, seen["poses"][-1][b].detach().double().numpy(), data.scorer)
         assert np.allclose(seen["labels"]["pdms"][b].numpy(), expected.pdms, atol=1e-6)
         assert np.array_equal(seen["labels"]["ego_area"][b].numpy(), expected.ego_area.astype(np.float32))

@@ -5,6 +5,7 @@ that differ in any knob stay out."""
 from __future__ import annotations
 
 import json
+import shutil
 import sys
 from pathlib import Path
 
@@ -149,3 +150,31 @@ def test_selected_at_k_of_a_planner_with_fewer_proposals_is_its_output():
         metric_value({"metrics": {"selected@all/pdms": 0.7, "proposals/count": 64.0}}, "selected@4/pdms")
         is None
     )
+
+
+def test_a_report_of_named_grids_keeps_the_other_entries(store, reported, tmp_path):
+    out = tmp_path / "report"
+    shutil.copytree(reported, out)
+    kept = (out / "table4a_reward_granularity.md").read_text()
+    empty = tmp_path / "empty_store"  # every table1 run is missing from it
+    empty.mkdir()
+    report.main(["--root", str(empty), "--out", str(out), "--no-qualitative", "--grids", "table1"])
+    assert (out / "table4a_reward_granularity.md").read_text() == kept
+    assert "missing" in (out / "table1_planners.md").read_text()
+    readme = (out / "README.md").read_text().splitlines()
+    rows = [line for line in readme if line.startswith("| [")]
+    assert [row.split("]")[0] for row in rows] == [
+        row.split("]")[0]
+        for row in (reported / "README.md").read_text().splitlines()
+        if row.startswith("| [")
+    ]  # same entries, same order
+    table4_row = next(row for row in rows if row.startswith("| [table4a"))
+    assert "1 of 15 runs missing" in table4_row  # as the full report wrote it
+    assert "15 of 15 runs missing" in next(row for row in rows if row.startswith("| [table1_planners"))
+    assert "--grids table1" in readme[2]
+
+
+def test_an_unknown_grid_to_report_is_refused_with_the_allowed_names(tmp_path):
+    with pytest.raises(SystemExit, match=r"unknown grid\(s\) \['tabel1'\]; allowed: .*table1"):
+        report.main(["--root", str(tmp_path), "--out", str(tmp_path / "out"), "--grids", "table1,tabel1"])
+    assert not (tmp_path / "out").exists()  # refused before anything is written

@@ -1,7 +1,7 @@
 """The batched scorer gives the reference scorer's numbers on generated scenes (the oracle test).
 
-Discrete metrics must be identical, continuous ones within 1e-5. The default run covers 50 scenes with a
-few dozen trajectories each; `-m slow` runs 50 scenes x 300 trajectories.
+Discrete metrics must be identical, continuous ones within 1e-5. The default run covers 24 scenes with 12
+trajectories each; `-m slow` runs 50 scenes x 300 trajectories.
 """
 
 from __future__ import annotations
@@ -17,16 +17,21 @@ from flowr2a.world.config import WorldConfig
 from flowr2a.world.generator import generate_log
 
 CONTINUOUS = {"progress", "ep", "ep_v1", "ep_safe", "pdms", "pdm_score", "epdms"}
-NUM_LOGS = 25  # two frames of each: 50 scenes
+NUM_LOGS_FAST = 12  # two frames of each: 24 scenes (the default suite)
+NUM_LOGS_LARGE = 25  # 50 scenes (the slow suite)
+
+
+def generated_scenes(num_logs: int) -> list:
+    out = []
+    for log_index in range(num_logs):
+        frames = generate_log(WorldConfig(), 7, "test", log_index)
+        out += [frames[0], frames[2]]
+    return out
 
 
 @pytest.fixture(scope="module")
 def scenes():
-    out = []
-    for log_index in range(NUM_LOGS):
-        frames = generate_log(WorldConfig(), 7, "test", log_index)
-        out += [frames[0], frames[2]]
-    return out
+    return generated_scenes(NUM_LOGS_FAST)
 
 
 def trajectory_set(scene, num: int, seed: int) -> np.ndarray:
@@ -63,12 +68,12 @@ def _check(scenes, num):
 
 
 def test_batched_equals_reference_on_generated_scenes(scenes):
-    _check(scenes, 24)
+    _check(scenes, 12)
 
 
 @pytest.mark.slow
-def test_batched_equals_reference_on_generated_scenes_large(scenes):
-    _check(scenes, 300)
+def test_batched_equals_reference_on_generated_scenes_large():
+    _check(generated_scenes(NUM_LOGS_LARGE), 300)
 
 
 def test_the_set_exercises_the_rules(scenes):

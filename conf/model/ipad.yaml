@@ -32,3 +32,6 @@ trajectory_decay: 0.1  # L <- decay * L_prev + L_i
 score_weight: 1.0  # BCE of the target logit against the simulated score (reference final_score_weight 1)
 sub_score_weight: 0.0  # reference: 0
 ego_area_weight: 2.0  # BCE of [non-drivable, off-route] per pose (reference: 2)
+# share of each batch's scenes whose proposals are simulated online for the scorer (reference: 1, on a GPU
+# cluster with Ray workers; here a scene's simulation costs ~0.5-1 s of one core, most of a training step)
+online_label_fraction: 0.25

@@ -22,7 +22,9 @@ Training (`losses`): winner-takes-all L1 per iteration (the minimum over proposa
 human trajectory), accumulated L <- decay * L_prev + L_i, so the last iteration weighs most; BCE of the
 target logit against the simulated score of each (detached) final proposal; BCE of the sub-score logits
 (weight 0 in the reference); BCE of the ego-area flags (weight 2). Labels come from our scorer run on the
-proposals during training (`flowr2a.training.online_labels`), as iPad runs the PDM scorer on Ray workers.
+proposals during training (`flowr2a.training.online_labels`), as iPad runs the PDM scorer on Ray workers;
+only `online_label_fraction` of each batch's scenes are simulated (a scene's map context costs ~0.4-0.7 s
+to build on one core, ~6x the scoring of its 64 proposals; iPad simulates every scene on a GPU cluster).
 
 Not copied: the key-agent prediction head (the corners of the colliding / TTC agents; our scorer does not
 name them) and the camera pipeline; diversity weight 0 as in the reference.
@@ -71,6 +73,9 @@ class IPadConfig:
     score_weight: float = 1.0
     sub_score_weight: float = 0.0
     ego_area_weight: float = 2.0
+    # share of each batch's scenes whose final proposals are simulated to train the scorer (the first ones
+    # of the shuffled batch; the refinement loss uses every scene): online simulation is most of a step
+    online_label_fraction: float = 0.25
     # extent of the BEV feature map (derived from features.inputs.grid)
     x_range: tuple[float, float] = (-16.0, 48.0)
     y_range: tuple[float, float] = (-32.0, 32.0)
@@ -90,6 +95,12 @@ class IPadConfig:
                 f"model loss weights {weights} must be >= 0, trajectory_decay={self.trajectory_decay} in "
                 f"[0, 1], coord_scale={self.coord_scale} > 0"
             )
+        if not 0 < self.online_label_fraction <= 1:
+            raise ValueError(f"model.online_label_fraction={self.online_label_fraction} must be in (0, 1]")
+
+    def labeled_scenes(self, batch_size: int) -> int:
+        """How many of a batch's scenes get online labels: at least one."""
+        return max(1, round(self.online_label_fraction * batch_size))
 
     @property
     def score_names(self) -> tuple[str, ...]:
@@ -258,7 +269,8 @@ class IPad(nn.Module):
     def losses(
         self, poses: list[Tensor], logits: dict[str, Tensor], labels: dict[str, Tensor], human: Tensor
     ) -> dict[str, Tensor]:
-        """The trajectory, score, sub-score and ego-area terms and their weighted `total`."""
+        """The trajectory, score, sub-score and ego-area terms and their weighted `total`: poses (B, K, P, 3)
+        per iteration and human (B, P, 3) of every scene; logits and labels of the labeled scenes (n <= B)."""
         cfg = self.cfg
         out = {"trajectory": refinement_loss(poses, human, cfg.trajectory_decay)}
         scores = score_losses(logits, labels, cfg)

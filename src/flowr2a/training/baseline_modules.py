@@ -213,9 +213,10 @@ class IPadModule(BaselineModule):
         if self.online_data is None:
             raise RuntimeError("IPadModule labels its proposals online: attach_data(datamodule) first")
         poses, tokens = self.model.refine(features)  # (B, K, P, 3) per decode, (B, K*P, D)
-        scenes = self.online_data.scenes(split, batch["scene_index"])
+        n = self.model.cfg.labeled_scenes(len(tokens))  # the first n scenes of the shuffled batch
+        scenes = self.online_data.scenes(split, batch["scene_index"][:n])
         labels = label_online(
-            scenes, poses[-1], self.online_data.scorer, self.online_data.scene_pool, self.model.cfg.labels
-        )  # (B, K) each, ego_area (B, K, P, 2)
-        logits = self.model.score(tokens)
+            scenes, poses[-1][:n], self.online_data.scorer, self.online_data.scene_pool, self.model.cfg.labels
+        )  # (n, K) each, ego_area (n, K, P, 2)
+        logits = self.model.score(tokens[:n])
         return self.model.losses(poses, logits, labels, batch["target/human_poses"].float())
