@@ -126,7 +126,7 @@ def index(entries: list[tuple[str, str, str, str]], args, previous: dict[str, st
     report = f"python report.py --root {args.root} --out {args.out}{grids}" + (
         f" -- {' '.join(args.overrides)}" if args.overrides else ""
     )
-    kept = "; the rows of other grids are kept from an earlier report" if grids else ""
+    kept = "; the rows of other grids are kept from an earlier report" if grids and previous else ""
     lines = ["# Paper tables and figures", "", f"Regenerated from the run store `{args.root}` by `{report}`{kept}.",
              "Each entry is made of the finished runs of one grid; run the grid first (it skips what is done).", "",
              "| file | shows | runs from | status |", "|---|---|---|---|"]  # fmt: skip
