@@ -115,13 +115,19 @@ class FakeDecoder:
         self.c_high, self.c_null = c_high, c_high if c_null is None else c_null
         self.calls = []
 
-    def __call__(self, z, t, with_null):
-        self.calls.append((z.clone(), t.clone(), with_null))
+    def __call__(self, z, t, proposals, with_null):
+        self.calls.append((z.clone(), t.clone(), proposals.clone(), with_null))
         N = z.shape[1] // 2 if with_null else z.shape[1]
         c = torch.full_like(t, self.c_high)
         if with_null:
             c[:, N:] = self.c_null
         return z + (1 - t)[..., None, None] * c[..., None, None]
+
+
+def start_states(anchor, t_init, seed):
+    """z_init = t_init anchor + (1 - t_init) eps, with eps drawn as `sample` draws it from a seeded generator."""
+    eps = torch.randn((*t_init.shape, *anchor.shape[1:]), generator=torch.Generator().manual_seed(seed))
+    return interpolate(anchor[:, None], eps, t_init)
 
 
 def test_sampling_config_validation_names_key_and_value():
@@ -154,17 +160,20 @@ def test_each_proposal_gets_ceil_k_one_minus_t_init_updates():
     fake = FakeDecoder(c_high=1.0)
     anchor = torch.zeros(1, 8, 4)
     out = sample(fake, anchor, t_init, num_steps=K, cfg_scale=1.0, generator=torch.Generator().manual_seed(5))
-    states = [z for z, _, _ in fake.calls] + [out]  # z before each call, then the result
+    # A proposal is updated in the calls that see it at a time >= its t_init (frozen ones of the computed
+    # prefix are evaluated at the grid time below it, and discarded).
     updates = torch.zeros(t_init.shape[1], dtype=torch.long)
-    for before, after in zip(states[:-1], states[1:]):
-        updates += (after != before).flatten(2).all(-1)[0].long()
+    for _, t, proposals, _ in fake.calls:
+        running = t[0] >= t_init[0, proposals[0]] - 1e-6
+        updates[proposals[0][running]] += 1
     assert updates.tolist() == expected
     # The partial first step starts at t_init: velocity 1 integrated over [t_init, 1] adds exactly 1 - t_init.
-    z_init = states[0]
+    z_init = start_states(anchor, t_init, seed=5)
     torch.testing.assert_close(out - z_init, (1 - t_init)[..., None, None].expand_as(out), atol=1e-6, rtol=0)
-    first_times = fake.calls[2][1][0]  # step k = 2: the t = 0.33 proposal (first step 3) is still frozen
-    assert first_times[2].item() == pytest.approx(0.2)
-    assert fake.calls[3][1][0, 2].item() == pytest.approx(0.33)  # its first step runs from t_init
+    # Frozen proposals are not computed: at step k = 2 only the two proposals that have started are in the
+    # call; the t = 0.33 proposal (first step 3) joins at k = 3 and its first step runs from t_init.
+    assert fake.calls[2][2][0].tolist() == [0, 1]
+    assert fake.calls[3][1][0, 2].item() == pytest.approx(0.33)
 
 
 def test_one_decoder_forward_per_step_regardless_of_n():
@@ -173,7 +182,7 @@ def test_one_decoder_forward_per_step_regardless_of_n():
         fake = FakeDecoder()
         sample(fake, anchor, torch.zeros(2, n), num_steps=7, cfg_scale=5.0)
         assert len(fake.calls) == 7
-        assert all(z.shape == (2, 2 * n, 8, 4) and with_null for z, _, with_null in fake.calls)
+        assert all(z.shape == (2, 2 * n, 8, 4) and with_null for z, _, _, with_null in fake.calls)
 
 
 def test_cfg_scale_one_equals_conditional_only_and_guidance_follows_formula(one_thread):
@@ -191,7 +200,9 @@ def test_cfg_scale_one_equals_conditional_only_and_guidance_follows_formula(one_
     with torch.no_grad():
         guided = sample(fn, anchor, t_init, 10, cfg_scale=1.0, generator=torch.Generator().manual_seed(0))
         only_high = sample(
-            lambda z, t, _: decoder(z, t, cond_high, context, agents),
+            lambda z, t, proposals, _: decoder(
+                z, t, cond_high.gather(1, proposals[..., None].expand(-1, -1, 64)), context, agents
+            ),
             anchor,
             t_init,
             10,
@@ -204,7 +215,7 @@ def test_cfg_scale_one_equals_conditional_only_and_guidance_follows_formula(one_
     out = sample(
         fake, torch.zeros(1, 8, 4), torch.tensor([[0.0, 0.45]]), 10, 3.0, torch.Generator().manual_seed(1)
     )
-    z_init = fake.calls[0][0][:, :2]
+    z_init = start_states(torch.zeros(1, 8, 4), torch.tensor([[0.0, 0.45]]), seed=1)
     torch.testing.assert_close(
         out - z_init, 5 * torch.tensor([1.0, 0.55])[None, :, None, None].expand_as(out)
     )

@@ -4,22 +4,25 @@ Each of the N proposals of a scene starts from a noisy anchor at its own t_init,
 z_init = t_init * anchor + (1 - t_init) * eps, and is integrated to t = 1 under classifier-free guidance
 v = v_null + w (v_high - v_null).
 
-One decoder call per Euler step. `decoder_fn(z, t, with_null)` takes z (B, M, 8, 4) and t (B, M); with
-with_null=True it gets M = 2N: slots [0, N) are the proposals under r_high and slots [N, 2N) the same states
-under the null condition, so both guidance branches and all proposals are one batched forward. The caller
-binds the conditions and the scene tokens into decoder_fn (see `guided_decoder_fn`); the sampler only knows
-states and times. Keeping the conditions out of `sample` keeps it a pure ODE solver that tests can drive with
-a fake decoder, and since the decoder shares the scene's tokens across its proposal axis, doubling that axis
-costs no copies of the scene. With cfg_scale = 1 the null branch is skipped (with_null=False, M = N).
+One decoder call per Euler step. `decoder_fn(z, t, proposals, with_null)` takes the states z (B, M, 8, 4)
+and times t (B, M) of the proposals whose indices (into the N of each scene) are `proposals` (B, M); with
+with_null=True z and t hold 2M slots: [0, M) those proposals under r_high and [M, 2M) the same states under
+the null condition, so both guidance branches are one batched forward. The caller binds the conditions
+(per proposal index) and the scene tokens into decoder_fn (see `guided_decoder_fn`); the sampler only
+knows states and times. Keeping the conditions out of `sample` keeps it a pure ODE solver that tests can
+drive with a fake decoder, and since the decoder shares the scene's tokens across its proposal axis,
+doubling that axis costs no copies of the scene. With cfg_scale = 1 the null branch is skipped.
 
 Time grid. All proposals share the grid t_k = k / K, k = 0..K. A proposal with t_init takes
 n = ceil(K (1 - t_init)) steps, on grid intervals K - n .. K - 1. Its first step is partial: it starts at
 t_init itself (the decoder sees the time whose noise level z_init actually has, not the grid point below it)
 and ends on the next grid point t_{K-n+1}, so it covers t_{K-n+1} - t_init <= 1 / K. Until then the proposal is
-frozen: it is still in the batch (so the forward stays one call) but its state is not updated. A step in
-which no proposal is active is skipped without a forward. t_init = 1 gives n = 0: the anchor, exactly.
-t_init within 1e-4 / K of a grid point counts as on it, so float rounding of, e.g., 0.7 does not add a
-step of length ~1e-8.
+frozen and not computed: the proposals of each scene are ordered by t_init, so the active ones are a prefix
+of every scene's row and a step runs the decoder on the longest active prefix of the batch only (with
+t_init ~ U[0.5, 0.9] and K = 20 that skips about a third of the forwards of a naive loop). A step in which no
+proposal is active is skipped without a forward. t_init = 1 gives n = 0: the anchor, exactly. t_init within
+1e-4 / K of a grid point counts as on it, so float rounding of, e.g., 0.7 does not add a step of length
+~1e-8.
 """
 
 from __future__ import annotations
@@ -34,8 +37,9 @@ from torch import Tensor
 from flowr2a.flow.path import interpolate, velocity_from_x
 from flowr2a.models.selector import check_weights
 
-# decoder_fn(z (B, M, 8, 4), t (B, M), with_null) -> x_pred (B, M, 8, 4); M = 2N if with_null else N.
-DecoderFn = Callable[[Tensor, Tensor, bool], Tensor]
+# decoder_fn(z (B, S, 8, 4), t (B, S), proposals (B, M) long, with_null) -> x_pred (B, S, 8, 4), where
+# S = 2M if with_null else M.
+DecoderFn = Callable[[Tensor, Tensor, Tensor, bool], Tensor]
 
 GRID_TOLERANCE = 1e-4  # in steps: how close to a grid point t_init must be to count as on it
 
@@ -95,10 +99,13 @@ def guided_decoder_fn(
 
     The doubled proposal axis [r_high slots, null slots] shares the scene tokens like any other proposals.
     """
-    cond_both = torch.cat([cond_high, cond_null], dim=1)  # (B, 2N, C)
 
-    def decoder_fn(z: Tensor, t: Tensor, with_null: bool) -> Tensor:
-        return decoder(z, t, cond_both if with_null else cond_high, context, agents)
+    def decoder_fn(z: Tensor, t: Tensor, proposals: Tensor, with_null: bool) -> Tensor:
+        index = proposals[..., None].expand(-1, -1, cond_high.shape[-1])  # (B, M, C)
+        cond = torch.gather(cond_high, 1, index)
+        if with_null:
+            cond = torch.cat([cond, torch.gather(cond_null, 1, index)], dim=1)  # (B, 2M, C)
+        return decoder(z, t, cond, context, agents)
 
     return decoder_fn
 
@@ -120,29 +127,35 @@ def sample(
 
     # 1. Anchored start: the forward process applied to the anchor at each proposal's own t_init.
     eps = torch.randn((B, N, *anchor.shape[1:]), generator=generator, dtype=anchor.dtype).to(anchor.device)
+    # Ordered by t_init (earliest start first), so that the active proposals are a prefix of each row.
+    order = torch.argsort(t_init, dim=1, stable=True)  # (B, N) proposal index of each slot
+    t_init = torch.gather(t_init, 1, order)
+    eps = torch.gather(eps, 1, order[..., None, None].expand_as(eps))
     z = interpolate(anchor[:, None], eps, t_init)  # (B, N, 8, 4)
 
     # 2. Euler steps on the shared grid; proposal p is active on steps k >= K - n_p.
-    first_step = num_steps - num_euler_steps(t_init, num_steps).to(anchor.device)  # (B, N)
+    first_step = num_steps - num_euler_steps(t_init, num_steps).to(anchor.device)  # (B, N), ascending
     for k in range(math.floor(first_step.min().item()), num_steps):
-        active = first_step <= k  # (B, N)
+        M = int((first_step <= k).sum(1).max())  # the longest active prefix of the batch
+        zk, tk_init, first = z[:, :M], t_init[:, :M], first_step[:, :M]
+        active = first <= k  # (B, M)
         # The first step of a proposal starts at its t_init; later ones at the grid point.
-        t = torch.where(first_step == k, t_init, torch.full_like(t_init, k / num_steps))  # (B, N)
+        t = torch.where(first == k, tk_init, torch.full_like(tk_init, k / num_steps))  # (B, M)
         t_next = (k + 1) / num_steps
 
         # 3. One forward for both branches: [r_high states, null states] along the proposal axis.
         if with_null:
-            x_both = decoder_fn(torch.cat([z, z], dim=1), torch.cat([t, t], dim=1), True)  # (B, 2N, 8, 4)
-            x_high, x_null = x_both[:, :N], x_both[:, N:]
+            x_both = decoder_fn(torch.cat([zk, zk], dim=1), torch.cat([t, t], dim=1), order[:, :M], True)
+            x_high, x_null = x_both[:, :M], x_both[:, M:]  # (B, M, 8, 4) each
         else:
-            x_high = decoder_fn(z, t, False)  # (B, N, 8, 4)
+            x_high = decoder_fn(zk, t, order[:, :M], False)  # (B, M, 8, 4)
 
         # 4. Guided velocity, exact conversion (no clip at inference). Written as v_high + (w - 1)(v_high -
         # v_null), which is the paper's v_null + w (v_high - v_null) but equals v_high bit for bit at w = 1.
-        # Frozen proposals are evaluated at the grid time (< 1, so finite) and their update is discarded.
-        v = velocity_from_x(x_high, z, t)
+        # Frozen proposals of the prefix are evaluated at the grid time (< 1, so finite) and discarded.
+        v = velocity_from_x(x_high, zk, t)
         if with_null:
-            v = v + (cfg_scale - 1.0) * (v - velocity_from_x(x_null, z, t))
-        dt = (t_next - t)[..., None, None]  # (B, N, 1, 1)
-        z = torch.where(active[..., None, None], z + dt * v, z)
-    return z
+            v = v + (cfg_scale - 1.0) * (v - velocity_from_x(x_null, zk, t))
+        dt = (t_next - t)[..., None, None]  # (B, M, 1, 1)
+        z = torch.cat([torch.where(active[..., None, None], zk + dt * v, zk), z[:, M:]], dim=1)
+    return torch.empty_like(z).scatter_(1, order[..., None, None].expand_as(z), z)  # back to proposal order

@@ -20,14 +20,16 @@ class Centerline:
             raise ValueError(f"the route centerline must be (K >= 2, 2); got {points.shape}")
         if not np.isfinite(points).all():
             raise ValueError("the route centerline contains NaN or infinite points")
-        pieces = []
-        for a, b in zip(points[:-1], points[1:]):
-            count = max(1, int(np.ceil(np.linalg.norm(b - a) / max_segment)))
-            pieces.append(a + (b - a) * (np.arange(count)[:, None] / count))
-        pieces.append(points[-1:])
-        self.points = np.concatenate(pieces)
+        a, b = points[:-1], points[1:]
+        count = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / max_segment).astype(np.int64))
+        segment = np.repeat(np.arange(len(a)), count)  # (K,) the original segment of each piece
+        piece = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)  # within its segment
+        fraction = (piece / count[segment])[:, None]
+        self.points = np.concatenate([a[segment] + (b - a)[segment] * fraction, points[-1:]])
         self.start, self.end = self.points[:-1], self.points[1:]
-        self.length = np.linalg.norm(self.end - self.start, axis=1)
+        self.delta = self.end - self.start  # (S, 2)
+        self.length2 = self.delta[:, 0] ** 2 + self.delta[:, 1] ** 2
+        self.length = np.sqrt(self.length2)
         self.cumulative = np.concatenate([[0.0], np.cumsum(self.length)])
         self.half_max = 0.5 * self.length.max()
         self.k = min(k, len(self.start))
@@ -35,32 +37,39 @@ class Centerline:
 
     def _to_segments(self, points: np.ndarray, segments: np.ndarray):
         """points (N, 2), segment ids (N, J) -> distances (N, J) and arclengths (N, J)."""
-        a, b = self.start[segments], self.end[segments]
-        ab = b - a
-        length2 = (ab**2).sum(-1)
-        u = np.clip(((points[:, None] - a) * ab).sum(-1) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
-        closest = a + u[..., None] * ab
-        return np.linalg.norm(points[:, None] - closest, axis=-1), self.cumulative[
-            segments
-        ] + u * self.length[segments]
+        # Components kept apart: reductions over an axis of length 2 are slow in numpy.
+        rel_x = points[:, 0, None] - self.start[segments, 0]  # (N, J)
+        rel_y = points[:, 1, None] - self.start[segments, 1]
+        ab_x, ab_y = self.delta[segments, 0], self.delta[segments, 1]
+        length2 = self.length2[segments]
+        u = np.clip((rel_x * ab_x + rel_y * ab_y) / np.where(length2 > 0, length2, 1.0), 0.0, 1.0)
+        off_x, off_y = rel_x - u * ab_x, rel_y - u * ab_y
+        return np.sqrt(off_x**2 + off_y**2), self.cumulative[segments] + u * self.length[segments]
 
     def farther_than(self, points: np.ndarray, threshold: float) -> np.ndarray:
         """(N, 2) -> (N,) distance to the polyline > threshold, exactly, without the full search.
 
-        The k nearest midpoints decide it: a candidate within the threshold proves "no"; a nearest midpoint
-        beyond threshold + L/2 proves "yes"; otherwise, if the k-th midpoint lies beyond threshold + L/2,
-        every segment that could be within the threshold is a candidate.
+        A segment within the threshold has its midpoint within threshold + L/2, so only midpoints inside
+        that radius are candidates: none proves "yes"; a candidate segment within the threshold proves
+        "no"; fewer than k candidates are all of them; k candidates and none within need the full search.
         """
-        mid_dist, seg = self.tree.query(points, k=self.k)
-        seg, mid_dist = seg.reshape(len(points), -1), mid_dist.reshape(len(points), -1)
-        far = mid_dist[:, 0] > threshold + self.half_max
-        out = far.copy()
-        rest = np.flatnonzero(~far)
+        if threshold <= 0:
+            raise ValueError(f"lane_keeping_deviation={threshold} must be > 0 m")
+        radius = threshold + self.half_max
+        # Midpoints are <= 2 half_max apart along the line, so a radius of threshold + half_max rarely
+        # holds more than 4 of them; k = 4 keeps the query cheap and the rare full ones are checked below.
+        k = min(4, len(self.start))
+        mid_dist, seg = self.tree.query(points, k=k, distance_upper_bound=radius)
+        seg, mid_dist = seg.reshape(len(points), -1), mid_dist.reshape(len(points), -1)  # (N, k)
+        out = np.ones(len(points), dtype=bool)
+        rest = np.flatnonzero(np.isfinite(mid_dist[:, 0]))
         if len(rest):
-            dist, _ = self._to_segments(points[rest], seg[rest])
-            out[rest] = dist.min(1) > threshold
-            unsure = rest[(dist.min(1) > threshold) & (mid_dist[rest, -1] <= threshold + self.half_max)]
-            if len(unsure) and self.k < len(self.start):
+            missing = ~np.isfinite(mid_dist[rest])  # the tree pads absent neighbours with inf, id = size
+            dist, _ = self._to_segments(points[rest], np.where(missing, 0, seg[rest]))
+            far = np.where(missing, np.inf, dist).min(1) > threshold
+            out[rest] = far
+            unsure = rest[far & np.isfinite(mid_dist[rest, -1])]
+            if len(unsure) and k < len(self.start):
                 out[unsure] = self.nearest(points[unsure])[0] > threshold
         return out
 
@@ -81,50 +90,3 @@ class Centerline:
             if not len(todo):
                 break
         return out_d, out_s
-
-
-class DeviationGrid:
-    """Exact "farther than `threshold` from the centerline" for many points, through a grid.
-
-    A cell whose centre lies more than threshold + half a diagonal away (or closer than threshold - half a
-    diagonal) decides every point in it; the thin band in between is resolved exactly by the centerline.
-    Only cells near the line get a distance at all: everything else is far by construction.
-    """
-
-    def __init__(self, centerline: Centerline, threshold: float, cell: float = 0.25):
-        if threshold <= 0:
-            raise ValueError(f"lane_keeping_deviation={threshold} must be > 0 m")
-        self.centerline, self.threshold, self.cell = centerline, threshold, cell
-        half_diagonal = cell * np.sqrt(0.5)
-        # Unmarked cells must lie beyond threshold + half a diagonal: the stencil around each densified
-        # vertex (spacing <= 2 * half_max) reaches `band` up to a cell's rounding.
-        band = threshold + half_diagonal + 1.5 * cell + centerline.half_max + 0.25
-        pts = centerline.points
-        self.origin = pts.min(0) - band - cell
-        self.shape = np.ceil((pts.max(0) + band + cell - self.origin) / cell).astype(int) + 1
-        reach = int(np.ceil(band / cell))
-        offsets = np.stack(
-            np.meshgrid(np.arange(-reach, reach + 1), np.arange(-reach, reach + 1)), -1
-        ).reshape(-1, 2)
-        base = np.floor((pts - self.origin) / cell).astype(int)
-        marked = np.zeros(tuple(self.shape), dtype=bool)
-        for dx, dy in offsets:  # the grid spans the line plus the band, so no index leaves it
-            marked[base[:, 0] + dx, base[:, 1] + dy] = True
-        cells = np.argwhere(marked)
-        distance, _ = centerline.nearest(self.origin + (cells + 0.5) * cell)
-        # 0: far, 1: near, 2: decide per point.
-        self.state = np.zeros(tuple(self.shape), dtype=np.int8)
-        self.state[cells[:, 0], cells[:, 1]] = np.where(
-            distance < threshold - half_diagonal, 1, np.where(distance > threshold + half_diagonal, 0, 2)
-        )
-
-    def farther_than(self, points: np.ndarray) -> np.ndarray:
-        ij = np.floor((points - self.origin) / self.cell).astype(np.int64)
-        on_grid = ((ij >= 0) & (ij < self.shape)).all(1)
-        state = np.zeros(len(points), dtype=np.int8)
-        state[on_grid] = self.state[ij[on_grid, 0], ij[on_grid, 1]]
-        out = state == 0
-        unsure = np.flatnonzero(state == 2)
-        if len(unsure):
-            out[unsure] = self.centerline.farther_than(points[unsure], self.threshold)
-        return out

@@ -1,10 +1,17 @@
-"""Exact point-in-polygon for millions of points against a scene's map, through a uniform grid.
+"""Exact point-in-polygon for many points against a scene's map, through a uniform grid over their extent.
 
-Each cell knows, per polygon, whether it lies fully inside, fully outside, or on the boundary. A point
-in a boundary cell starts from the cell centre's exact status and flips it once per polygon edge that
-the segment centre -> point crosses; only the few edges that touch the cell can cross that segment, so
-every query stays local. Containment is strict (NAVSIM / shapely `contains`) up to points lying exactly
-on an edge, a measure-zero event for simulated trajectories.
+Each cell knows which polygons contain its centre and which polygon edges touch it. The centres come
+from one even-odd scanline per cell row over every polygon at once: each crossing of a row by a polygon
+edge toggles that polygon's bit for every cell centre at or to the right of it, so a prefix XOR along the
+row gives every centre's bit set. A point in a cell that no edge touches has its cell centre's
+status; in a boundary cell it starts from that status and flips it once per edge that the segment
+centre -> point crosses. Only the few edges that touch the cell can cross that segment, so every query
+stays local. Containment is strict (NAVSIM / shapely `contains`) up to points lying exactly on an edge,
+a measure-zero event for simulated trajectories.
+
+The grid covers only the box it is built for (the extent of the points a call scores), so building it
+costs the map inside that box, not the whole scene: a few milliseconds for a few thousand points. Points
+outside the box take a slow exact path (shapely).
 
 Membership is returned as (N, W) uint64 bit sets, one bit per polygon (W = ceil(M / 64)).
 """
@@ -23,111 +30,101 @@ def _bit(index: int, words: int) -> np.ndarray:
     return mask
 
 
+def _ragged_ranges(first: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(owner, value) pairs of the integer ranges first[i] .. first[i] + count[i] - 1 (count >= 0)."""
+    owner = np.repeat(np.arange(len(first)), count)
+    value = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + first[owner]
+    return owner, value
+
+
+@dataclass(frozen=True)
+class Edges:
+    """Every edge of a set of open rings: from `a` to `b`, with the index of its ring."""
+
+    a: np.ndarray  # (E, 2)
+    b: np.ndarray  # (E, 2)
+    polygon: np.ndarray  # (E,) int64
+
+    @classmethod
+    def of_rings(cls, rings: list[np.ndarray]) -> Edges:
+        a = np.concatenate(rings) if rings else np.zeros((0, 2))
+        b = np.concatenate([np.roll(r, -1, axis=0) for r in rings]) if rings else np.zeros((0, 2))
+        polygon = np.repeat(np.arange(len(rings)), [len(r) for r in rings])
+        return cls(np.asarray(a, dtype=float), np.asarray(b, dtype=float), polygon)
+
+    def take(self, keep: np.ndarray) -> Edges:
+        return Edges(self.a[keep], self.b[keep], self.polygon[keep])
+
+
 @dataclass
 class MapIndex:
     origin: np.ndarray  # (2,) lower-left corner of the grid
     cell: float
-    shape: tuple[int, int]  # (nx, ny)
+    shape: tuple[int, int]  # (nx, ny); cell id = iy * nx + ix (rows of constant y are contiguous)
     words: int
-    inside: np.ndarray  # (nx * ny, W) uint64: polygons containing the whole cell
-    boundary_cells: np.ndarray  # (B,) sorted cell ids with at least one boundary polygon
-    boundary_row: np.ndarray  # (nx * ny,) int32 row into boundary_* for a boundary cell, -1 otherwise
-    boundary_status: np.ndarray  # (B, W) uint64: polygons containing the centre of that boundary cell
+    centre_bits: np.ndarray  # (nx * ny, W) uint64: polygons containing each cell's centre
+    boundary_row: np.ndarray  # (nx * ny,) int32 row into the edge lists for a boundary cell, -1 otherwise
     edge_start: np.ndarray  # (B + 1,) CSR offsets into the edge lists, per boundary cell
-    edge_polygon: np.ndarray  # (E,) polygon of each listed edge
-    edge_a: np.ndarray  # (E, 2)
-    edge_b: np.ndarray  # (E, 2)
+    edge_polygon: np.ndarray  # (L,) polygon of each listed edge
+    edge_a: np.ndarray  # (L, 2)
+    edge_b: np.ndarray  # (L, 2)
     polygons: list[np.ndarray]
 
     @classmethod
-    def build(
-        cls, polygons: list[np.ndarray], center: np.ndarray, radius: float, cell: float = 0.5
-    ) -> MapIndex:
-        """Index `polygons` over the square of half-size `radius` around `center`."""
+    def build(cls, polygons: list[np.ndarray], lo: np.ndarray, hi: np.ndarray, cell: float) -> MapIndex:
+        """Index `polygons` over the box [lo, hi] with square cells of side `cell`."""
         words = max(1, (len(polygons) + 63) // 64)
-        origin = np.asarray(center, dtype=float) - radius
-        n = int(np.ceil(2 * radius / cell))
-        inside = np.zeros((n * n, words), dtype=np.uint64)
-        cell_ids, edge_poly, edge_a, edge_b = [], [], [], []
-        centres_x = origin[0] + (np.arange(n) + 0.5) * cell
-        centres_y = origin[1] + (np.arange(n) + 0.5) * cell
-        boundary_sets = []
-        for index, ring in enumerate(polygons):
-            a, b = ring, np.roll(ring, -1, axis=0)
-            cells = _cells_touched(a, b, origin, cell, n)  # (E_i, cells) pairs as flat arrays
-            edge_ids, touched = cells
-            cell_ids.append(touched)
-            edge_poly.append(np.full(len(touched), index))
-            edge_a.append(a[edge_ids])
-            edge_b.append(b[edge_ids])
-            boundary = np.unique(touched)
-            boundary_sets.append(boundary)
-            inside_cells = _scanline_cells(ring, origin, cell, n)
-            inside_cells = inside_cells[~np.isin(inside_cells, boundary)]
-            inside[inside_cells] |= _bit(index, words)
-        all_cells = np.concatenate(cell_ids)
-        order = np.argsort(all_cells, kind="stable")
-        all_cells = all_cells[order]
-        boundary_cells, first = np.unique(all_cells, return_index=True)
-        status = np.zeros((len(boundary_cells), words), dtype=np.uint64)
-        for index, ring in enumerate(polygons):
-            rows = np.searchsorted(boundary_cells, boundary_sets[index])
-            poly = shapely.Polygon(ring)
-            shapely.prepare(poly)
-            ids = boundary_sets[index]
-            contained = shapely.contains_xy(poly, centres_x[ids // n], centres_y[ids % n])
-            status[rows[contained]] |= _bit(index, words)
-        boundary_row = np.full(n * n, -1, dtype=np.int32)
+        origin = np.asarray(lo, dtype=float)
+        nx, ny = np.maximum(1, np.ceil((np.asarray(hi, dtype=float) - origin) / cell)).astype(int)
+        edges = Edges.of_rings(polygons)
+        centre_bits = _centre_bits(edges, len(polygons), origin, cell, (nx, ny))
+        near = _overlapping(edges, origin - cell, origin + cell * (np.array([nx, ny]) + 1))
+        touched_edges = edges.take(near)
+        edge_ids, touched = _cells_touched(touched_edges.a, touched_edges.b, origin, cell, (nx, ny))
+        boundary_cells, first = np.unique(touched, return_index=True)  # sorted by (cell, edge) already
+        boundary_row = np.full(nx * ny, -1, dtype=np.int32)
         boundary_row[boundary_cells] = np.arange(len(boundary_cells), dtype=np.int32)
         return cls(
             origin=origin,
             cell=cell,
-            shape=(n, n),
+            shape=(int(nx), int(ny)),
             words=words,
-            inside=inside,
-            boundary_cells=boundary_cells,
+            centre_bits=centre_bits,
             boundary_row=boundary_row,
-            boundary_status=status,
-            edge_start=np.append(first, len(all_cells)),
-            edge_polygon=np.concatenate(edge_poly)[order],
-            edge_a=np.concatenate(edge_a)[order],
-            edge_b=np.concatenate(edge_b)[order],
+            edge_start=np.append(first, len(touched)),
+            edge_polygon=touched_edges.polygon[edge_ids],
+            edge_a=touched_edges.a[edge_ids],
+            edge_b=touched_edges.b[edge_ids],
             polygons=[np.asarray(p) for p in polygons],
         )
 
     def query(self, points: np.ndarray) -> np.ndarray:
         """(N, 2) points -> (N, W) uint64 membership bits."""
-        n = self.shape[0]
+        nx, ny = self.shape
         inv = 1.0 / self.cell
         sx = (points[:, 0] - self.origin[0]) * inv
         sy = (points[:, 1] - self.origin[1]) * inv
-        on_grid = (sx >= 0) & (sy >= 0) & (sx < n) & (sy < n)
+        on_grid = (sx >= 0) & (sy >= 0) & (sx < nx) & (sy < ny)
         # truncation is the floor on the grid; off-grid ids are replaced below
-        cell_id = sx.astype(np.int64) * n + sy.astype(np.int64)
+        cell_id = sy.astype(np.int64) * nx + sx.astype(np.int64)
         cell_id[~on_grid] = 0
-        out = self.inside[cell_id]
-        out[~on_grid] = 0
+        out = self.centre_bits[cell_id]
         row = self.boundary_row[cell_id]
         in_boundary = on_grid & (row >= 0)
         if in_boundary.any():
-            out[in_boundary] |= self._boundary_membership(
-                points[in_boundary], cell_id[in_boundary], row[in_boundary]
-            )
+            out[in_boundary] ^= self._flips(points[in_boundary], cell_id[in_boundary], row[in_boundary])
         if not on_grid.all():
             out[~on_grid] = self._exact(points[~on_grid])
         return out
 
-    def _boundary_membership(self, points, cell_id, row) -> np.ndarray:
-        n = self.shape[0]
-        centre = self.origin + (np.stack([cell_id // n, cell_id % n], axis=1) + 0.5) * self.cell
+    def _flips(self, points, cell_id, row) -> np.ndarray:
+        """(N, W) polygons whose boundary the segment cell centre -> point crosses an odd number of times."""
+        nx = self.shape[0]
+        centre = self.origin + (np.stack([cell_id % nx, cell_id // nx], axis=1) + 0.5) * self.cell
         start, stop = self.edge_start[row], self.edge_start[row + 1]
-        counts = stop - start
-        owner = np.repeat(np.arange(len(points)), counts)  # (pairs,)
-        edge = (
-            np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts) + np.repeat(start, counts)
-        )
+        owner, edge = _ragged_ranges(start, stop - start)  # (pairs,) point, listed edge
         crosses = _segments_cross(centre[owner], points[owner], self.edge_a[edge], self.edge_b[edge])
-        # Parity of crossings per (point, polygon), then flip the centre status where it is odd.
+        # Parity of crossings per (point, polygon).
         key = owner[crosses] * len(self.polygons) + self.edge_polygon[edge[crosses]]
         key, count = np.unique(key, return_counts=True)
         point_idx, polygon_idx = np.divmod(key[count % 2 == 1], len(self.polygons))
@@ -139,7 +136,7 @@ class MapIndex:
                 point_idx[sel],
                 np.left_shift(np.uint64(1), (polygon_idx[sel] % 64).astype(np.uint64)),
             )
-        return self.boundary_status[row] ^ flips
+        return flips
 
     def _exact(self, points: np.ndarray) -> np.ndarray:
         """Slow path for points off the grid: shapely on each polygon."""
@@ -150,59 +147,70 @@ class MapIndex:
         return out
 
 
-def _scanline_cells(ring: np.ndarray, origin: np.ndarray, cell: float, n: int) -> np.ndarray:
-    """Ids of the grid cells whose centre is inside the ring (even-odd rule along each cell row)."""
-    a, b = ring, np.roll(ring, -1, axis=0)
-    lo = max(0, int(np.floor((ring[:, 1].min() - origin[1]) / cell)))
-    hi = min(n - 1, int(np.ceil((ring[:, 1].max() - origin[1]) / cell)))
-    if hi < lo:
-        return np.zeros(0, dtype=np.int64)
-    rows = np.arange(lo, hi + 1)
-    y = origin[1] + (rows + 0.5) * cell  # (R,)
-    crosses = (a[None, :, 1] <= y[:, None]) != (b[None, :, 1] <= y[:, None])  # (R, E) half-open rule
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x = a[None, :, 0] + (y[:, None] - a[None, :, 1]) * (b[None, :, 0] - a[None, :, 0]) / (
-            b[None, :, 1] - a[None, :, 1]
-        )
-    x = np.sort(np.where(crosses, x, np.inf), axis=1)  # crossings first, in order, per row
-    count = crosses.sum(1)
-    ids = []
-    for pair in range(int(count.max(initial=0)) // 2):
-        has = count > 2 * pair + 1
-        x0, x1 = x[has, 2 * pair], x[has, 2 * pair + 1]
-        first = np.ceil((x0 - origin[0]) / cell - 0.5).astype(np.int64).clip(0, n)
-        last = np.floor((x1 - origin[0]) / cell - 0.5).astype(np.int64).clip(-1, n - 1)
-        length = np.maximum(last - first + 1, 0)
-        row_of = np.repeat(rows[has], length)
-        col = (
-            np.repeat(first, length) + np.arange(length.sum()) - np.repeat(np.cumsum(length) - length, length)
-        )
-        ids.append(col * n + row_of)
-    return np.concatenate(ids) if ids else np.zeros(0, dtype=np.int64)
+def _overlapping(edges: Edges, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """(E,) edges whose bounding box meets the box [lo, hi]."""
+    low, high = np.minimum(edges.a, edges.b), np.maximum(edges.a, edges.b)
+    return ((high >= lo) & (low <= hi)).all(axis=1)
 
 
-def _cells_touched(a: np.ndarray, b: np.ndarray, origin: np.ndarray, cell: float, n: int):
-    """(edge ids, cell ids) of every grid cell that edge a->b may touch (conservative)."""
-    length = np.linalg.norm(b - a, axis=1)
-    pieces = np.maximum(1, np.ceil(length / (0.5 * cell)).astype(int))
-    edge_ids = np.repeat(np.arange(len(a)), pieces)
-    k = np.arange(pieces.sum()) - np.repeat(np.cumsum(pieces) - pieces, pieces)
+def _centre_bits(edges: Edges, count: int, origin: np.ndarray, cell: float, shape) -> np.ndarray:
+    """(nx * ny, W) uint64: the rings containing each cell centre (even-odd rule along each cell row).
+
+    A ring contains a centre iff an odd number of its edges cross the centre's row at or left of it. Each
+    crossing flips its ring's bit from its column on, so XOR-ing the crossings into their columns and
+    accumulating along the row gives every centre's bits in one pass.
+    """
+    nx, ny = shape
+    words = max(1, (count + 63) // 64)
+    right_of_grid = np.minimum(edges.a[:, 0], edges.b[:, 0]) > origin[0] + nx * cell
+    edges = edges.take(~right_of_grid)  # their crossings lie right of every centre: they flip nothing
+    row, x, polygon = _row_crossings(edges, origin[1], cell, ny)
+    column = np.ceil((x - origin[0]) / cell - 0.5).astype(np.int64).clip(0, nx)  # first centre >= x
+    toggles = np.zeros((ny, nx + 1, words), dtype=np.uint64)
+    bit = np.left_shift(np.uint64(1), (polygon % 64).astype(np.uint64))
+    np.bitwise_xor.at(toggles, (row, column, polygon // 64), bit)
+    bits = np.bitwise_xor.accumulate(toggles, axis=1)[:, :nx]  # (ny, nx, W)
+    return bits.reshape(ny * nx, words)
+
+
+def _row_crossings(edges: Edges, y0: float, cell: float, ny: int):
+    """(row, x, polygon) of every crossing of an edge with a row's centre line (half-open in y)."""
+    y_lo = np.minimum(edges.a[:, 1], edges.b[:, 1])
+    y_hi = np.maximum(edges.a[:, 1], edges.b[:, 1])
+    # Candidate rows of each edge (one row of margin for rounding), then the exact half-open rule.
+    first = np.clip(np.floor((y_lo - y0) / cell - 0.5).astype(np.int64), 0, ny)
+    last = np.clip(np.ceil((y_hi - y0) / cell - 0.5).astype(np.int64), -1, ny - 1)
+    edge, row = _ragged_ranges(first, np.maximum(last - first + 1, 0))
+    y = y0 + (row + 0.5) * cell
+    a, b = edges.a[edge], edges.b[edge]
+    crosses = (a[:, 1] <= y) != (b[:, 1] <= y)
+    edge, row, y, a, b = edge[crosses], row[crosses], y[crosses], a[crosses], b[crosses]
+    x = a[:, 0] + (y - a[:, 1]) * (b[:, 0] - a[:, 0]) / (b[:, 1] - a[:, 1])
+    return row, x, edges.polygon[edge]
+
+
+def _cells_touched(a: np.ndarray, b: np.ndarray, origin: np.ndarray, cell: float, shape):
+    """(edge ids, cell ids), sorted by cell then edge, of every grid cell that edge a->b may touch
+    (conservative: each edge is cut in pieces spanning less than a cell along x and y, and each piece
+    spans at most 2 x 2 cells)."""
+    nx, ny = shape
+    extent = np.maximum(np.abs(b[:, 0] - a[:, 0]), np.abs(b[:, 1] - a[:, 1]))
+    pieces = np.maximum(1, np.ceil(extent / (0.9 * cell)).astype(np.int64))
+    edge_ids, k = _ragged_ranges(np.zeros(len(a), dtype=np.int64), pieces)
     t0 = k / pieces[edge_ids]
     t1 = (k + 1) / pieces[edge_ids]
     p0 = a[edge_ids] + t0[:, None] * (b - a)[edge_ids]
     p1 = a[edge_ids] + t1[:, None] * (b - a)[edge_ids]
-    lo = np.floor((np.minimum(p0, p1) - origin) / cell - 1e-9).astype(int)
-    hi = np.floor((np.maximum(p0, p1) - origin) / cell + 1e-9).astype(int)
-    out_e, out_c = [], []
-    for dx in range(2):  # a piece shorter than half a cell spans at most 2 x 2 cells
+    lo = np.floor((np.minimum(p0, p1) - origin) / cell - 1e-9).astype(np.int64)
+    hi = np.floor((np.maximum(p0, p1) - origin) / cell + 1e-9).astype(np.int64)
+    keys = []
+    for dx in range(2):
         for dy in range(2):
             ix, iy = lo[:, 0] + dx, lo[:, 1] + dy
-            ok = (ix <= hi[:, 0]) & (iy <= hi[:, 1]) & (ix >= 0) & (iy >= 0) & (ix < n) & (iy < n)
-            out_e.append(edge_ids[ok])
-            out_c.append(ix[ok] * n + iy[ok])
-    edges, cells = np.concatenate(out_e), np.concatenate(out_c)
-    unique = np.unique(np.stack([cells, edges], axis=1), axis=0)
-    return unique[:, 1], unique[:, 0]
+            ok = (ix <= hi[:, 0]) & (iy <= hi[:, 1]) & (ix >= 0) & (iy >= 0) & (ix < nx) & (iy < ny)
+            keys.append((iy[ok] * nx + ix[ok]) * len(a) + edge_ids[ok])
+    unique = np.unique(np.concatenate(keys))
+    return unique % max(len(a), 1), unique // max(len(a), 1)
 
 
 def _segments_cross(p, q, a, b) -> np.ndarray:

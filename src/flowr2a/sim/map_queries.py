@@ -39,14 +39,15 @@ class SceneMap:
     intersection: np.ndarray
 
     @classmethod
-    def build(cls, road_map: RoadMap, center: np.ndarray, radius: float, cell: float) -> SceneMap:
+    def build(cls, road_map: RoadMap, lo: np.ndarray, hi: np.ndarray, cell: float) -> SceneMap:
+        """The scored layers of `road_map` indexed over the box [lo, hi] (see MapIndex)."""
         layers = road_map.polygon_layers
         chosen = np.flatnonzero(np.isin(layers, [int(x) for x in SCORED_LAYERS]))
         if not np.isin(layers[chosen], [int(x) for x in DRIVABLE_LAYERS]).any():
             raise ValueError(
                 "the scene map has no drivable area (no ROADBLOCK, INTERSECTION or CARPARK_AREA polygon)"
             )
-        index = MapIndex.build([road_map.polygon(i) for i in chosen], center, radius, cell)
+        index = MapIndex.build([road_map.polygon(i) for i in chosen], lo, hi, cell)
         words = index.words
         layer_of = layers[chosen]
         on_route = road_map.polygon_on_route[chosen]

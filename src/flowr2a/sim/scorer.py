@@ -4,18 +4,19 @@
     result.epdms, result.ttc_time, result.ego_area  # (P,), (P, 40), (P, 8, 2)
 
 The reference plan (scene.reference_trajectory) is simulated with them and normalises EP; the human's
-logged future is scored alone for the human penalty filter. Everything is numpy, vectorised over P.
+logged future is simulated in the same batch and scored as if alone for the human penalty filter.
+Everything is numpy, vectorised over P; nothing is cached between calls (a first call on an unseen scene
+costs what any call costs: the map is indexed over the extent of the call's own points).
 """
 
 from __future__ import annotations
 
-import hashlib
-from collections import OrderedDict
+from dataclasses import dataclass
 
 import numpy as np
 
 from flowr2a.sim import aggregate
-from flowr2a.sim.centerline import Centerline, DeviationGrid
+from flowr2a.sim.centerline import Centerline
 from flowr2a.sim.collisions import Tracks, find_contacts, no_at_fault_collisions, ttc_violations
 from flowr2a.sim.comfort import comfort_checks, extended_comfort, history_comfort
 from flowr2a.sim.config import ScorerConfig
@@ -27,23 +28,10 @@ from flowr2a.sim.simulate import simulate
 from flowr2a.sim.traffic_light_compliance import red_light_violations
 from flowr2a.world.scene import Scene
 
-MAP_RADIUS = 110.0  # m around the ego covered by the exact grid index (points beyond use a slow path)
-MAP_CELL = 0.25  # m: smaller cells put fewer points on boundary cells (5x faster than 0.5)
-_CACHE: OrderedDict = OrderedDict()  # per-scene map index, centerline and human scores
-
-
-def content_digest(*arrays) -> str:
-    """A digest of array contents (cache keys must not trust tokens or object ids)."""
-    h = hashlib.blake2b(digest_size=16)
-    for a in arrays:
-        a = np.ascontiguousarray(a)
-        h.update(str((a.dtype, a.shape)).encode())
-        h.update(a.tobytes())
-    return h.hexdigest()
-
-
-def clear_cache() -> None:
-    _CACHE.clear()
+# The map index covers the box of the points a call scores, but never more than this around the ego
+# (points beyond it take a slow exact path); its cells are MAP_CELL wide. Both change speed, not results.
+MAP_RADIUS = 110.0  # m
+MAP_CELL = 0.25  # m: 2x faster queries than 0.5 m for a barely slower build (measured at P = 92 and 1025)
 
 
 def required_steps(config: ScorerConfig) -> int:
@@ -51,8 +39,17 @@ def required_steps(config: ScorerConfig) -> int:
     return config.tracker.num_steps + 1 + max(config.ttc_offsets + config.ttc_time_offsets)
 
 
-def _scene_context(scene: Scene, config: ScorerConfig) -> dict:
-    """Map index and centerline of a scene (cached: labeling scores one scene in many calls)."""
+@dataclass
+class SceneContext:
+    """What scoring needs of a scene besides the map: built per call from the scene alone (a few hundred
+    microseconds, so nothing per scene is cached between calls)."""
+
+    centerline: Centerline
+    tracks: Tracks
+    tracks_v1: Tracks | None  # v1 keeps tracks that touch the ego at t0; None when none does
+
+
+def scene_context(scene: Scene, config: ScorerConfig) -> SceneContext:
     if not np.isfinite(scene.ego_state).all():
         raise ValueError(f"scene {scene.token} has a NaN or infinite ego state {scene.ego_state}")
     if scene.num_steps < required_steps(config):
@@ -60,51 +57,38 @@ def _scene_context(scene: Scene, config: ScorerConfig) -> dict:
             f"scene {scene.token} has {scene.num_steps} object steps; at least {required_steps(config)} are "
             f"needed (41 states + the {max(config.ttc_offsets + config.ttc_time_offsets)}-step TTC projection)"
         )
-    rm = scene.road_map
-    key = (
-        content_digest(
-            rm.polygon_vertices,
-            rm.polygon_offsets,
-            rm.polygon_layers,
-            rm.polygon_on_route,
-            rm.route_centerline,
-            scene.ego_state[:2],
-        ),
-        config.lane_keeping_deviation,
-    )
-    if key not in _CACHE:
-        if len(scene.road_map.route_centerline) < 2:
-            raise ValueError(
-                f"scene {scene.token} has no route (its route centerline has "
-                f"{len(scene.road_map.route_centerline)} points)"
-            )
-        centerline = Centerline(scene.road_map.route_centerline)
-        _CACHE[key] = {
-            "map": SceneMap.build(scene.road_map, scene.ego_state[:2], MAP_RADIUS, MAP_CELL),
-            "centerline": centerline,
-            "deviation": DeviationGrid(centerline, config.lane_keeping_deviation),
-            "human": {},
-        }
-        while len(_CACHE) > 8:
-            _CACHE.popitem(last=False)
-    else:
-        _CACHE.move_to_end(key)
+    if len(scene.road_map.route_centerline) < 2:
+        raise ValueError(
+            f"scene {scene.token} has no route (its route centerline has "
+            f"{len(scene.road_map.route_centerline)} points)"
+        )
+    if config.lane_keeping_deviation <= 0:
+        raise ValueError(f"lane_keeping_deviation={config.lane_keeping_deviation} must be > 0 m")
     tracks = Tracks.from_scene(scene, scene.ego_state, config)
-    # v1 keeps tracks that touch the ego at t0; only then does it need a track set of its own.
     tracks_v1 = (
         Tracks.from_scene(scene, scene.ego_state, config, remove_t0_overlap=False)
         if tracks.removed.any()
         else None
     )
-    return {**_CACHE[key], "tracks": tracks, "tracks_v1": tracks_v1}
+    return SceneContext(Centerline(scene.road_map.route_centerline), tracks, tracks_v1)
 
 
-def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, context: dict) -> dict:
+def map_for_points(scene: Scene, points: np.ndarray) -> SceneMap:
+    """The scene map indexed over the box of `points` (..., 2), clipped to MAP_RADIUS around the ego."""
+    x, y = points[..., 0], points[..., 1]  # per component: numpy's axis-0 min of (N, 2) is 30x slower
+    ego = scene.ego_state[:2]
+    lo = np.maximum([x.min(), y.min()], ego - MAP_RADIUS)
+    hi = np.minimum([x.max(), y.max()], ego + MAP_RADIUS) + MAP_CELL  # the top edge inside the last cell
+    return SceneMap.build(scene.road_map, lo, np.maximum(hi, lo + MAP_CELL), MAP_CELL)
+
+
+def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, context: SceneContext) -> dict:
     """Every per-trajectory quantity before EP normalisation, for simulated states (N, 41, 11)."""
     n, t_count = states.shape[:2]
     pts = ego_points(states, config.vehicle)
-    areas = ego_areas(context["map"], pts["all"])
-    tracks = context["tracks"]
+    scene_map = map_for_points(scene, pts["all"])
+    areas = ego_areas(scene_map, pts["all"])
+    tracks = context.tracks
     offsets = sorted(set(config.ttc_offsets) | set(config.ttc_time_offsets))
     contacts = find_contacts(states, pts["centre"], pts["forward"], tracks, offsets, config)
     nc, collision_step = no_at_fault_collisions(contacts, states, pts, areas, tracks, config)
@@ -113,8 +97,8 @@ def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, cont
     v2_limit = last - max(config.ttc_offsets)
     in_v2 = ttc_pass.step <= v2_limit
     nc_v1, ttc_v1_pass = nc, ttc_pass
-    if context["tracks_v1"] is not None:
-        tracks_v1 = context["tracks_v1"]
+    if context.tracks_v1 is not None:
+        tracks_v1 = context.tracks_v1
         contacts_v1 = find_contacts(states, pts["centre"], pts["forward"], tracks_v1, offsets, config)
         nc_v1, _ = no_at_fault_collisions(contacts_v1, states, pts, areas, tracks_v1, config)
         ttc_v1_pass = ttc_violations(
@@ -134,7 +118,8 @@ def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, cont
 
     centre = pts["centre"]
     step_length = np.zeros((n, t_count))
-    step_length[:, 1:] = np.linalg.norm(np.diff(centre, axis=1), axis=-1)
+    step_x, step_y = np.diff(centre[..., 0], axis=1), np.diff(centre[..., 1], axis=1)  # (N, T - 1)
+    step_length[:, 1:] = np.sqrt(step_x * step_x + step_y * step_y)
     window = int(round(config.ddc_horizon / dt))
 
     def direction_compliance(mask):
@@ -149,10 +134,12 @@ def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, cont
             np.where(worst < config.ddc_violation_threshold, 0.5, 0.0),
         )
 
-    centerline = context["centerline"]
+    centerline = context.centerline
     _, start_arc = centerline.nearest(centre[:1, 0])  # every plan starts from the same state
     _, end_arc = centerline.nearest(centre[:, -1])
-    off_lane = context["deviation"].farther_than(centre.reshape(-1, 2)).reshape(n, t_count)
+    off_lane = centerline.farther_than(centre.reshape(-1, 2), config.lane_keeping_deviation).reshape(
+        n, t_count
+    )
     return {
         "nc": nc,
         "nc_v1": nc_v1,
@@ -160,9 +147,7 @@ def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, cont
         "dac": np.where(areas.non_drivable.any(axis=1), 0.0, 1.0),
         "ddc": direction_compliance(areas.oncoming & ~areas.centre_in_intersection),
         "ddc_v1": direction_compliance(areas.oncoming),
-        "tlc": np.where(
-            red_light_violations(scene, context["map"], pts["corners"], areas).any(axis=1), 0.0, 1.0
-        ),
+        "tlc": np.where(red_light_violations(scene, scene_map, pts["corners"], areas).any(axis=1), 0.0, 1.0),
         "ttc": ttc,
         "ttc_v1": ttc_v1,
         "ttc_step": np.where(first_ttc == np.iinfo(np.int64).max, -1, first_ttc),
@@ -189,10 +174,10 @@ def lane_keeping(off_lane: np.ndarray, in_intersection: np.ndarray, config: Scor
     return np.where(failed, 0.0, 1.0)
 
 
-def _score_alone(scene: Scene, poses: np.ndarray, config: ScorerConfig, context: dict) -> dict:
-    """The human filter's run: one trajectory in a batch of its own, no history (HC = 1)."""
-    states = simulate(scene.ego_state, poses, config)
-    m = evaluate_states(scene, states, config, context)
+def _human_alone(m_human: dict, config: ScorerConfig) -> dict:
+    """The human filter's run (NAVSIM scores the logged trajectory in a batch of its own, with no history,
+    so HC = 1 and EP is normalised by its own progress) from its per-trajectory quantities."""
+    m = dict(m_human)
     m["hc"] = np.ones(1)
     m["ep"] = aggregate.normalise_progress(
         m["progress"], m["nc"] * m["dac"] * m["ddc"] * m["tlc"], config.progress_distance_threshold, v1=False
@@ -217,13 +202,20 @@ def score(
         raise ValueError(
             f"previous_states must be {(len(trajectories), 41, 11)}; got {previous_states.shape}"
         )
-    context = _scene_context(scene, config)
-    plans = np.concatenate([scene.reference_trajectory[None], _as_40_knots(trajectories)])
+    context = scene_context(scene, config)
+    # One batch: the reference plan (EP's normaliser), the human's 8 logged poses (the human filter; NAVSIM
+    # uses get_future_trajectory(8)) and the trajectories. Every per-trajectory quantity is independent of
+    # the batch, so simulating them together gives each one's own states and sub-scores.
+    extra = [scene.human_poses[None]] if config.human_filter else []
+    plans = np.concatenate(
+        [scene.reference_trajectory[None], *[_as_40_knots(p) for p in extra], _as_40_knots(trajectories)]
+    )
     states_all = simulate(scene.ego_state, plans, config)
     m_all = evaluate_states(scene, states_all, config, context)
+    first = 1 + len(extra)
     ref = {k: v[0] for k, v in m_all.items()}
-    m = {k: v[1:] for k, v in m_all.items()}
-    states = states_all[1:]
+    m = {k: v[first:] for k, v in m_all.items()}
+    states = states_all[first:]
 
     m["hc"] = history_comfort(states, scene.ego_history, config).astype(float)
     m["ec"] = (
@@ -249,25 +241,8 @@ def score(
     m["pdm_score"] = aggregate.epdms(m, config, with_ec=False)
     filtered = m
     if config.human_filter:
-        human_key = (
-            content_digest(
-                scene.human_poses,
-                scene.ego_state,
-                scene.object_states,
-                scene.object_valid,
-                scene.object_sizes,
-                scene.object_types,
-                scene.red_lights,
-            ),
-            config,
-        )
-        cache = context["human"]
-        if human_key not in cache:
-            # NAVSIM simulates the human's 8 logged poses at 0.5 s (get_future_trajectory(8)), alone.
-            cache[human_key] = _score_alone(scene, scene.human_poses[None], config, context)
-            while len(cache) > 8:
-                cache.pop(next(iter(cache)))
-        filtered = aggregate.human_filtered(m, context["human"][human_key])
+        human = _human_alone({k: v[1:2] for k, v in m_all.items()}, config)
+        filtered = aggregate.human_filtered(m, human)
     m["epdms"] = aggregate.epdms(filtered, config)
     return ScoreResult(states=states, **m)
 

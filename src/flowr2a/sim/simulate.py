@@ -8,7 +8,7 @@ from flowr2a.sim.bicycle import bicycle_step
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.interpolation import reference_poses, validate_poses
 from flowr2a.sim.state import AX, AY, HEADING, STATE_SIZE, VX, VY, X, Y
-from flowr2a.sim.tracker import fit_profiles, lqr_commands
+from flowr2a.sim.tracker import TrackingTargets, lqr_commands
 
 
 def initial_state(ego_state: np.ndarray) -> np.ndarray:
@@ -23,13 +23,10 @@ def simulate(ego_state: np.ndarray, poses: np.ndarray, config: ScorerConfig) -> 
     poses = validate_poses(poses)
     cfg = config.tracker
     ref = reference_poses(ego_state[:3], poses, cfg.dt, cfg.num_steps)  # (P, 41, 3)
-    velocity, curvature = fit_profiles(ref, cfg)  # (P, 40) each
+    targets = TrackingTargets.of(ref, cfg)  # step-major (41 | 40, P) LQR inputs
     rows = np.empty((cfg.num_steps + 1, STATE_SIZE, len(poses)))  # state-major: fields contiguous over P
     rows[0] = initial_state(ego_state)[:, None]
-    ref_rows = np.ascontiguousarray(ref.transpose(1, 2, 0))  # (41, 3, P)
     for step in range(cfg.num_steps):
-        accel, steering_rate = lqr_commands(
-            rows[step], ref_rows[step], velocity, curvature, step, cfg, config.vehicle.wheelbase
-        )
+        accel, steering_rate = lqr_commands(rows[step], targets, step, cfg, config.vehicle.wheelbase)
         bicycle_step(rows[step], accel, steering_rate, cfg, config.vehicle.wheelbase, out=rows[step + 1])
     return np.ascontiguousarray(rows.transpose(2, 0, 1))  # (P, 41, 11)

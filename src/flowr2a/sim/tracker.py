@@ -6,6 +6,7 @@ unknown is the initial value, the rest are per-step increments integrated with d
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -57,6 +58,16 @@ def solve_tridiagonal(diagonal: np.ndarray, off_diagonal: float, rhs: np.ndarray
     return out
 
 
+def rowwise_matmul(rows: np.ndarray, matrix: np.ndarray) -> np.ndarray:
+    """(P, M) @ (M, K) -> (P, K) with every row computed on its own.
+
+    BLAS blocks rows differently depending on how many share a call (and on its threads), so a matmul
+    would make a trajectory's states depend, in the last bits, on the batch it is simulated in; einsum
+    (without `optimize`) sums each output over M in its own loop, whatever P is.
+    """
+    return np.einsum("pm,mk->pk", rows, matrix)
+
+
 def fit_profiles(ref: np.ndarray, cfg: TrackerConfig) -> tuple[np.ndarray, np.ndarray]:
     """(P, 41, 3) reference poses -> velocity (P, 40) and curvature (P, 40) profiles."""
     dt, num = cfg.dt, ref.shape[1] - 1
@@ -68,7 +79,7 @@ def fit_profiles(ref: np.ndarray, cfg: TrackerConfig) -> tuple[np.ndarray, np.nd
     diff = jerk_matrix(num, cfg.navsim_jerk_matrix)
     normal_v = dt**2 * lower.T @ lower + cfg.jerk_penalty * diff.T @ diff  # (M, M)
     solve_v = np.linalg.solve(normal_v, dt * lower.T)  # (M, M)
-    velocity = (along @ solve_v.T) @ lower.T  # (P, M)
+    velocity = rowwise_matmul(along, (lower @ solve_v).T)  # (P, M): the fitted increments, integrated
 
     delta_heading = wrap_angle(np.diff(ref[:, :, 2], axis=1))  # (P, M)
     # Curvature fit in the variables kappa = L w: the increments are (kappa_j - kappa_{j-1}) / dt, so the
@@ -107,49 +118,111 @@ def _horizon_sums(n: int) -> dict:
     }
 
 
+@dataclass(frozen=True)
+class TrackingTargets:
+    """What the LQR needs at each step, for all steps at once (step-major rows, contiguous over P): the
+    reference pose (with its heading's sine and cosine), the velocity at the lookahead step, and the drift
+    terms of the lateral model over the horizon window [step, step + N), padded with the curvature at the
+    lookahead step."""
+
+    ref_x: np.ndarray  # (S + 1, P)
+    ref_y: np.ndarray
+    ref_heading: np.ndarray
+    ref_sin: np.ndarray
+    ref_cos: np.ndarray
+    v_ref: np.ndarray  # (S, P)
+    curvature_sum: np.ndarray  # (S, P) sum_i kappa_i
+    curvature_index: np.ndarray  # (S, P) sum_i i kappa_i
+    curvature_later: np.ndarray  # (S, P) sum_i kappa_i #{j > i}
+    curvature_later_mixed: np.ndarray  # (S, P)
+    curvature_later_ij: np.ndarray  # (S, P)
+
+    @classmethod
+    def of(cls, ref: np.ndarray, cfg: TrackerConfig) -> TrackingTargets:
+        """ref: (P, S + 1, 3) global reference poses on the simulation grid."""
+        velocity, curvature = fit_profiles(ref, cfg)  # (P, S) each
+        steps, horizon = velocity.shape[1], cfg.horizon
+        last = steps - 1
+        lookahead = np.minimum(np.arange(steps) + horizon, last)  # (S,)
+        window = np.minimum(np.arange(steps)[:, None] + np.arange(horizon)[None], lookahead[:, None])
+        kappa = curvature[:, window]  # (P, S, N)
+        k = _horizon_sums(horizon)
+
+        def weighted(weights: np.ndarray) -> np.ndarray:  # (P, S, N) x (N,) -> (S, P), each row on its own
+            return np.ascontiguousarray(np.einsum("psn,n->sp", kappa, weights))
+
+        def rows(values: np.ndarray) -> np.ndarray:  # (P, T) -> (T, P)
+            return np.ascontiguousarray(values.T)
+
+        heading = rows(ref[:, :, 2])
+        return cls(
+            ref_x=rows(ref[:, :, 0]),
+            ref_y=rows(ref[:, :, 1]),
+            ref_heading=heading,
+            ref_sin=np.sin(heading),
+            ref_cos=np.cos(heading),
+            v_ref=rows(velocity[:, lookahead]),
+            curvature_sum=weighted(np.ones(horizon)),
+            curvature_index=weighted(k["index"]),
+            curvature_later=weighted(k["later"]),
+            curvature_later_mixed=weighted(k["later_mixed"]),
+            curvature_later_ij=weighted(k["later_ij"]),
+        )
+
+
+@lru_cache(maxsize=8)
+def _lateral_coefficients(cfg: TrackerConfig, wheelbase: float) -> dict[str, float]:
+    """The constant factors of the closed-form horizon composition (see `lqr_commands`)."""
+    dt, n = cfg.dt, cfg.horizon
+    k = _horizon_sums(n)
+    gain = n * dt  # B of the one-step longitudinal problem
+    return {
+        "accel": -(gain * cfg.q_longitudinal / (gain**2 * cfg.q_longitudinal + cfg.r_longitudinal)),
+        "phi01_s": dt * n,
+        "phi01_d": dt * k["j"],
+        "phi02_ss": dt**2 / wheelbase * k["pairs"],
+        "phi02_sd": dt**2 / wheelbase * k["i+j"],
+        "phi02_dd": dt**2 / wheelbase * k["ij"],
+        "g1_s": dt**2 / wheelbase * k["j"],
+        "g1_d": dt**2 / wheelbase * k["jj"],
+        "g0_ss": dt**3 / wheelbase * k["i"],
+        "g0_sd": dt**3 / wheelbase * k["i(i+j)"],
+        "g0_dd": dt**3 / wheelbase * k["iij"],
+        "g2": n * dt,
+    }
+
+
 def lqr_commands(
-    state: np.ndarray,
-    ref_pose: np.ndarray,
-    velocity_profile: np.ndarray,
-    curvature_profile: np.ndarray,
-    step: int,
-    cfg: TrackerConfig,
-    wheelbase: float,
+    state: np.ndarray, targets: TrackingTargets, step: int, cfg: TrackerConfig, wheelbase: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Acceleration and steering-rate commands (P,) at `step` from state rows (11, P) and reference (3, P)."""
-    dt, horizon = cfg.dt, cfg.horizon
-    last = velocity_profile.shape[1] - 1
-    lookahead = min(step + horizon, last)
-    v_ref = velocity_profile[:, lookahead]
-    window = np.arange(step, step + horizon)
-    curvature = curvature_profile[:, np.minimum(window, lookahead)]  # (P, N): pad with kappa[j*]
+    """Acceleration and steering-rate commands (P,) at `step` from state rows (11, P)."""
+    dt = cfg.dt
+    c = _lateral_coefficients(cfg, wheelbase)
+    v_ref = targets.v_ref[step]
     speed = state[VX]
+    accel = c["accel"] * (speed - v_ref)
 
-    gain = horizon * dt  # B of the one-step longitudinal problem
-    accel = -(gain * cfg.q_longitudinal / (gain**2 * cfg.q_longitudinal + cfg.r_longitudinal)) * (
-        speed - v_ref
-    )
-
-    x_r, y_r, h_r = ref_pose
-    lateral = -(state[X] - x_r) * np.sin(h_r) + (state[Y] - y_r) * np.cos(h_r)
-    heading_error = wrap_angle(state[HEADING] - h_r)
+    sin_r, cos_r = targets.ref_sin[step], targets.ref_cos[step]
+    lateral = -(state[X] - targets.ref_x[step]) * sin_r + (state[Y] - targets.ref_y[step]) * cos_r
+    heading_error = wrap_angle(state[HEADING] - targets.ref_heading[step])
     steering = state[STEERING]
     # Compose the N linearised steps A_j = [[1, a_j, 0], [0, 1, b_j], [0, 0, 1]] (a_j = v_j dt, b_j = a_j / L,
     # v_j = v + j dt accel) in closed form: Phi stays unit upper triangular and every entry of Phi, of the
     # input response Gamma and of the drift is a sum over i < j of products of terms linear in j -- so each
     # is a quadratic form in (v, dt accel) with constant coefficients (see `_horizon_sums`).
-    k = _horizon_sums(horizon)
     s, d = speed, dt * accel
     s2, sd, d2 = s * s, s * d, d * d
-    phi01 = dt * (horizon * s + k["j"] * d)
+    phi01 = c["phi01_s"] * s + c["phi01_d"] * d
     phi12 = phi01 / wheelbase
-    phi02 = dt**2 / wheelbase * (k["pairs"] * s2 + k["i+j"] * sd + k["ij"] * d2)
-    g1 = dt**2 / wheelbase * (k["j"] * s + k["jj"] * d)
-    g0 = dt**3 / wheelbase * (k["i"] * s2 + k["i(i+j)"] * sd + k["iij"] * d2)
-    g2 = horizon * dt
-    d1 = -dt * (curvature.sum(1) * s + (curvature @ k["index"]) * d)
+    phi02 = c["phi02_ss"] * s2 + c["phi02_sd"] * sd + c["phi02_dd"] * d2
+    g1 = c["g1_s"] * s + c["g1_d"] * d
+    g0 = c["g0_ss"] * s2 + c["g0_sd"] * sd + c["g0_dd"] * d2
+    g2 = c["g2"]
+    d1 = -dt * (targets.curvature_sum[step] * s + targets.curvature_index[step] * d)
     d0 = -(dt**2) * (
-        (curvature @ k["later"]) * s2 + (curvature @ k["later_mixed"]) * sd + (curvature @ k["later_ij"]) * d2
+        targets.curvature_later[step] * s2
+        + targets.curvature_later_mixed[step] * sd
+        + targets.curvature_later_ij[step] * d2
     )
     free0 = lateral + phi01 * heading_error + phi02 * steering + d0
     free1 = wrap_angle(heading_error + phi12 * steering + d1)

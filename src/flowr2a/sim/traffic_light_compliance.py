@@ -17,8 +17,10 @@ def red_light_violations(
     road_map = scene.road_map
     red = scene.red_lights[:t_count] & road_map.polygon_on_route[None]  # (T, M)
     touching = np.zeros((n, t_count), dtype=bool)
-    box_centre = corners.mean(axis=2)  # (N, T, 2)
-    box_radius = np.linalg.norm(corners[:, :, 0] - box_centre, axis=-1)
+    # The mean of the four corners, summed in order (a mean over an axis of length 4 is slow in numpy).
+    box_centre = (corners[:, :, 0] + corners[:, :, 1] + corners[:, :, 2] + corners[:, :, 3]) / 4  # (N, T, 2)
+    offset = corners[:, :, 0] - box_centre
+    box_radius = np.sqrt(offset[..., 0] ** 2 + offset[..., 1] ** 2)
     for m in np.flatnonzero(red.any(0)):
         ring = road_map.polygon(m)
         steps = np.flatnonzero(red[:, m])
