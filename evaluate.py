@@ -15,10 +15,10 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
+from flowr2a.app.build import build_data, load_trained
 from flowr2a.config_utils import plain
 from flowr2a.evaluation.evaluate import evaluate_planner, results_table
 from flowr2a.training.planners import PLANNER_CLASSES, planner_kind
-from train import build_data, load_trained
 
 
 def load_checkpoint(cfg: DictConfig):

@@ -20,22 +20,12 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))
 
-from flowr2a.reports import figures  # noqa: E402
 from flowr2a.reports.catalogue import PLANNERS, TABLES, param  # noqa: E402
+from flowr2a.reports.entries import FIGURES, report_grids  # noqa: E402
 from flowr2a.reports.grid_points import grid_points  # noqa: E402
 from flowr2a.reports.results import GridResults  # noqa: E402
 from flowr2a.reports.tables import latex, markdown  # noqa: E402
 from flowr2a.tracking.run_store import RunStore  # noqa: E402
-
-FIGURES = (  # (file, grid, function, what it shows)
-    ("fig_reward_ablation.png", "reward_target", figures.reward_target,
-     "single-proposal PDMS versus the target score of r_high, per reward variant and noise scale"),
-    ("fig_cfg.png", "cfg", figures.cfg_scale, "PDMS, EP, TTC versus the CFG scale (single proposal)"),
-    ("fig_selector.png", "selector", figures.selector_effect, "PDMS, EP, TTC versus the proposals the selector scores"),
-    ("fig_sampling_space.png", "sampling_space", figures.sampling_space, "PDMS over the r_high x t_init ranges"),
-    ("fig_objective_balance.png", "objective_balance", figures.objective_balance, "EP / TTC trade-off by s_min"),
-    ("fig_topk.png", "proposal_quality", figures.topk_comparison, "each planner's pick among 1, 4, all proposals"),
-)  # fmt: skip
 
 
 def arguments(argv=None) -> argparse.Namespace:
@@ -59,12 +49,6 @@ def arguments(argv=None) -> argparse.Namespace:
     args.overrides = argv[split + 1 :]
     args.grids = selected_grids(args.grids)
     return args
-
-
-def report_grids() -> tuple[str, ...]:
-    """Every grid some table or figure is made of, in report order."""
-    grids = [spec.grid for spec in TABLES] + [grid for _, grid, _, _ in FIGURES]
-    return tuple(dict.fromkeys(grids))
 
 
 def selected_grids(value: str | None) -> frozenset[str]:

@@ -1,10 +1,21 @@
-"""Evaluate a FlowR2A model on a labeled split: per scene N guided proposals, the selector's pick, all of
-them simulated by our scorer as NAVSIM evaluates a submission; the imitation anchor alone beside it."""
+"""Evaluate a planner on a labeled split: per scene N proposals and the selector's pick, all of them simulated
+by our scorer as NAVSIM evaluates a submission; the imitation anchor alone beside it.
+
+Several inference-only points of one trained model (CFG scales, N, K, t_init and r_high ranges, selector
+weights, a baseline's inference weights) are evaluated in one pass over the split: each batch is perceived
+once, every point draws its proposals from its own generator (seeded as a single-point evaluation seeds
+it, so a point's numbers do not depend on which others share the pass), and each scene is simulated in
+one scorer call holding the anchor and every point's proposals (exact: with EP normalised pairwise every
+trajectory's metrics are its own).
+"""
 
 from __future__ import annotations
 
-from itertools import islice, repeat
+import time
+from dataclasses import dataclass, field
+from itertools import islice
 
+import numpy as np
 import torch
 from torch import nn
 from tqdm import tqdm
@@ -14,13 +25,27 @@ from flowr2a.evaluation.latency import median_latency_ms
 from flowr2a.evaluation.proposal_metrics import (
     EvaluationConfig,
     mean_over_scenes,
-    scene_metrics,
-    trajectory_metrics,
+    metrics_of_scored,
+    selection_metrics,
 )
 from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.flowr2a import FlowR2A
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.scene_pool import ScenePool
+from flowr2a.sim.scorer import score
+
+
+@dataclass
+class EvaluationPoint:
+    """One inference configuration of a trained model: what `evaluate_points` evaluates, and its results."""
+
+    sampling: SamplingConfig
+    evaluation: EvaluationConfig
+    model_knobs: dict | None = (
+        None  # a baseline's `model` node with its inference_* keys (apply_inference_knobs)
+    )
+    metrics: dict[str, float] = field(default_factory=dict)
+    seconds: float = 0.0  # this point's share of the pass: its proposals, scoring and latency
 
 
 @torch.no_grad()
@@ -38,31 +63,101 @@ def evaluate_planner(
 
     `model`: FlowR2A or a baseline planner; any model with `encode_scene(batch)` and
     `propose(features, sampling, generator)` (and, for its latency, FlowR2A's steps or `timed_plan`)."""
-    generator = torch.Generator().manual_seed(seed)
+    point = EvaluationPoint(sampling, cfg)
+    evaluate_points(model, dataset, [point], scorer, seed, pool)
+    return point.metrics
+
+
+@torch.no_grad()
+def evaluate_points(
+    model: FlowR2A | nn.Module,
+    dataset: DenseRewardDataset,
+    points: list[EvaluationPoint],
+    scorer: ScorerConfig,
+    seed: int,
+    pool: ScenePool | None = None,
+    apply_knobs=None,
+) -> list[EvaluationPoint]:
+    """Evaluate every point in one pass over `dataset` (their `evaluation.split` and `batch_size` must
+    agree); fills each point's `metrics` and `seconds`. `apply_knobs(model_knobs)` sets a point's model
+    inference knobs before it proposes (a baseline's `apply_inference_knobs`)."""
+    if not points:
+        raise ValueError("no evaluation points")
+    batch_size = {p.evaluation.batch_size for p in points}
+    if len(batch_size) > 1 or len({p.evaluation.split for p in points}) > 1:
+        raise ValueError("points evaluated in one pass must share evaluation.split and evaluation.batch_size")
+    generators = [torch.Generator().manual_seed(seed) for _ in points]
     pool = pool or ScenePool(1)
     model.eval()
-    records = []
-    loader = dataset.loader(cfg.batch_size, shuffle=False)
-    for batch in tqdm(loader, desc="evaluate", unit="batch"):
+    records: list[list[dict]] = [[] for _ in points]
+    anchors: list[dict] = []
+    loader = dataset.loader(batch_size.pop(), shuffle=False)
+    for batch in tqdm(loader, desc=f"evaluate {len(points)} point(s)", unit="batch"):
+        start = time.perf_counter()
         features = model.encode_scene(batch)
-        proposals, scores = model.propose(features, sampling, generator)  # (B, N, 8, 3), (B, N)
+        shared = (time.perf_counter() - start) / len(points)  # perception, split between the points
+        proposals, scores = [], []
+        for point, generator in zip(points, generators):
+            start = time.perf_counter()
+            if apply_knobs is not None and point.model_knobs is not None:
+                apply_knobs(point.model_knobs)
+            p, s = model.propose(features, point.sampling, generator)  # (B, N, 8, 3), (B, N)
+            proposals.append(p.double().cpu().numpy())
+            scores.append(s.double().cpu().numpy())
+            point.seconds += shared + time.perf_counter() - start
+        start = time.perf_counter()
         scenes = [dataset.split.scene(i) for i in batch["scene_index"].tolist()]
-        records += pool.map(
-            scene_records, scenes, list(proposals.double().cpu().numpy()), list(scores.cpu().numpy()),
-            list(features.anchor.double().cpu().numpy()), repeat(cfg), repeat(scorer),
-        )  # fmt: skip
-    anchor = {f"anchor/{k}": v for k, v in mean_over_scenes([a for _, a in records]).items()}
-    metrics = {**mean_over_scenes([r for r, _ in records]), **anchor, "scenes": float(len(records))}
-    if cfg.latency_scenes:
-        singles = list(islice(dataset.loader(1, shuffle=False), cfg.latency_scenes))
-        metrics |= median_latency_ms(model, singles, sampling)
-        metrics["latency/torch_threads"] = float(torch.get_num_threads())
-    return metrics
+        anchor = features.anchor.double().cpu().numpy()  # (B, 8, 3)
+        per_scene = pool.map(
+            scene_records,
+            scenes,
+            list(anchor),
+            [[p[b] for p in proposals] for b in range(len(scenes))],
+            [[s[b] for s in scores] for b in range(len(scenes))],
+            [[pt.evaluation for pt in points]] * len(scenes),
+            [scorer] * len(scenes),
+        )
+        scoring = (time.perf_counter() - start) / len(points)
+        for anchor_metrics, point_metrics in per_scene:
+            anchors.append(anchor_metrics)
+            for i, metrics in enumerate(point_metrics):
+                records[i].append(metrics)
+        for point in points:
+            point.seconds += scoring
+    anchor_means = {f"anchor/{k}": v for k, v in mean_over_scenes(anchors).items()}
+    for point, point_records in zip(points, records):
+        point.metrics = {**mean_over_scenes(point_records), **anchor_means, "scenes": float(len(anchors))}
+        if point.evaluation.latency_scenes:
+            start = time.perf_counter()
+            if apply_knobs is not None and point.model_knobs is not None:
+                apply_knobs(point.model_knobs)
+            singles = list(islice(dataset.loader(1, shuffle=False), point.evaluation.latency_scenes))
+            point.metrics |= median_latency_ms(model, singles, point.sampling)
+            point.metrics["latency/torch_threads"] = float(torch.get_num_threads())
+            point.seconds += time.perf_counter() - start
+    return points
 
 
-def scene_records(scene, proposals, scores, anchor, cfg: EvaluationConfig, scorer: ScorerConfig):
-    """One scene's proposal metrics and its anchor's metrics (a module-level function for the pool)."""
-    return scene_metrics(scene, proposals, scores, cfg, scorer), trajectory_metrics(scene, anchor, scorer)
+def scene_records(scene, anchor, proposals, selector_scores, cfgs, scorer: ScorerConfig):
+    """One scene: the anchor's metrics and each point's proposal metrics (a module-level function for the
+    pool). With pairwise EP normalisation every trajectory's metrics are its own, so the anchor and all
+    points' proposals share one scorer call; with batch normalisation each set is scored on its own."""
+    sets = [np.asarray(anchor, dtype=np.float64)[None]] + [np.asarray(p, dtype=np.float64) for p in proposals]
+    if scorer.ep_normalisation == "pairwise":
+        results = split_result(score(scene, np.concatenate(sets), scorer), [len(s) for s in sets])
+    else:
+        results = [score(scene, s, scorer) for s in sets]
+    anchor_metrics = metrics_of_scored(results[0], 0)
+    return anchor_metrics, [
+        selection_metrics(result, np.asarray(s, dtype=np.float64), cfg)
+        for result, s, cfg in zip(results[1:], selector_scores, cfgs)
+    ]
+
+
+def split_result(result, sizes: list[int]) -> list:
+    """A ScoreResult of concatenated trajectory sets -> one result per set (per-trajectory fields sliced)."""
+    bounds = np.cumsum([0, *sizes])
+    return [result.select(slice(a, b)) for a, b in zip(bounds[:-1], bounds[1:])]
 
 
 PLANNER_NAMES = {"flowr2a": "FlowR2A", "transfuser": "Transfuser", "hydra_mdp": "Hydra-MDP",

@@ -61,13 +61,21 @@ def scene_metrics(
         raise ValueError(
             f"proposals {proposals.shape} and selector_scores {selector_scores.shape} must be (N, T, 3) and (N,)"
         )
-    result = score(scene, proposals, scorer or ScorerConfig())
-    n = len(proposals)
+    return selection_metrics(score(scene, proposals, scorer or ScorerConfig()), selector_scores, cfg)
+
+
+def selection_metrics(
+    result: ScoreResult, selector_scores: np.ndarray, cfg: EvaluationConfig
+) -> dict[str, float]:
+    """`scene_metrics` of proposals already scored (`result` holds exactly the N proposals)."""
+    if len(result) != len(selector_scores):
+        raise ValueError(f"{len(result)} scored proposals but {len(selector_scores)} selector scores")
+    n = len(result)
     out = {}
     for k in sorted({min(k, n) for k in cfg.proposal_counts} | {n}):
         pick = int(np.argmax(selector_scores[:k]))
         label = "all" if k == n else str(k)
-        out.update({f"selected@{label}/{m}": value for m, value in _metrics_of(result, pick).items()})
+        out.update({f"selected@{label}/{m}": value for m, value in metrics_of_scored(result, pick).items()})
     for m in QUALITY_METRICS:
         values = getattr(result, m)
         out[f"proposals/{m}_mean"] = float(values.mean())
@@ -77,7 +85,9 @@ def scene_metrics(
     return out
 
 
-def _metrics_of(result: ScoreResult, index: int) -> dict[str, float]:
+def metrics_of_scored(result: ScoreResult, index: int) -> dict[str, float]:
+    """The Table 1 / 2 columns (and Table 3's) of trajectory `index` of a scored set. None of them depends
+    on the other trajectories of the set when EP is normalised pairwise (unlike `ep_safe`)."""
     return {
         m: float(getattr(result, m)[index]) for m in dict.fromkeys(V1_COLUMNS + V2_COLUMNS + QUALITY_METRICS)
     }
@@ -88,7 +98,7 @@ def trajectory_metrics(
 ) -> dict[str, float]:
     """The Table 1 / 2 columns of a single trajectory (e.g. the imitation head's anchor)."""
     result = score(scene, np.asarray(trajectory, dtype=np.float64)[None], scorer or ScorerConfig())
-    return _metrics_of(result, 0)
+    return metrics_of_scored(result, 0)
 
 
 def mean_over_scenes(records: list[dict[str, float]]) -> dict[str, float]:

@@ -16,7 +16,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import OmegaConf
 
 from flowr2a.tracking import run_dirs  # noqa: F401  (the resolvers the configs use)
-from flowr2a.tracking.knobs import run_fingerprint
+from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
 
 CONF = Path(__file__).resolve().parents[3] / "conf"
 
@@ -27,6 +27,8 @@ class Point:
     params: tuple[tuple[str, str], ...]  # the swept (key, value) pairs without the seed, in grid order
     seed: int
     run_fingerprint: str
+    training_fingerprint: str = ""
+    overrides: tuple[str, ...] = ()  # the command line that runs exactly this point (python train.py -m ...)
 
     def value(self, key: str) -> str:
         return dict(self.params)[key]
@@ -49,15 +51,23 @@ def sweep_params(grid: str) -> dict[str, list[str]]:
 
 def grid_points(grid: str, base: list[str] = ()) -> list[Point]:
     """Every point of `grid` (every seed), composed as `python train.py -m grid=<grid> <base>` would."""
+    return [point for point, _ in grid_configs(grid, base)]
+
+
+def grid_configs(grid: str, base: list[str] = ()):
+    """(Point, composed config) of every point of `grid`. The config is composed once per combination of the
+    swept values and shared by its seeds (its `seed` is the last one's): read anything but the seed."""
     swept = sweep_params(grid)
     seeds = [int(s) for s in swept.pop("seed", ["0"])]
     keys = list(swept)
-    points = []
+    out = []
     with initialize_config_dir(str(CONF), version_base=None):
         for values in itertools.product(*(swept[k] for k in keys)):
             params = tuple(zip(keys, values))
-            cfg = compose("config", overrides=[f"grid={grid}", *base, *(f"{k}={v}" for k, v in params)])
+            overrides = [f"grid={grid}", *base, *(f"{k}={v}" for k, v in params)]
+            cfg = compose("config", overrides=overrides)
             for seed in seeds:  # the seed is a plain key: one composition serves every seed
                 cfg.seed = seed
-                points.append(Point(grid, params, seed, run_fingerprint(cfg)))
-    return points
+                fingerprints = run_fingerprint(cfg), training_fingerprint(cfg)
+                out.append((Point(grid, params, seed, *fingerprints, (*overrides, f"seed={seed}")), cfg))
+    return out

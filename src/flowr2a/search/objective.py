@@ -16,6 +16,7 @@ import optuna
 import torch
 from hydra import compose, initialize_config_dir
 
+from flowr2a.app.tracked_run import run_tracked
 from flowr2a.flow.sampler import num_euler_steps
 from flowr2a.search.definition import SearchDefinition
 from flowr2a.search.space import SearchSpace
@@ -46,8 +47,6 @@ def trial_overrides(definition: SearchDefinition, params: dict, extra: list[str]
 
 def make_objective(definition: SearchDefinition, extra: list[str]):
     """objective(trial) -> the objective values, each trial one tracked run."""
-    import train  # the entry point's run logic (repository root on sys.path)
-
     space = SearchSpace(definition.space)
 
     def objective(trial: optuna.Trial):
@@ -59,7 +58,7 @@ def make_objective(definition: SearchDefinition, extra: list[str]):
             from optuna_integration import PyTorchLightningPruningCallback
 
             callbacks.append(PyTorchLightningPruningCallback(trial, monitor=definition.pruning.monitor))
-        record = train.run_tracked(cfg, run_dir, overrides, callbacks)
+        record = run_tracked(cfg, run_dir, overrides, callbacks)
         trial.set_user_attr("run_id", record["run_id"])
         trial.set_user_attr("pid", os.getpid())
         trial.set_user_attr("training", (record.get("training") or {}).get("status"))

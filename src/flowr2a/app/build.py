@@ -1,0 +1,60 @@
+"""Every object a run needs, built and checked from a composed config before any data is labeled."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import lightning as L
+from omegaconf import DictConfig
+
+from flowr2a.config_utils import from_dict, plain
+from flowr2a.data.config import SamplerConfig
+from flowr2a.data.pipeline import available_cores, job_from_config
+from flowr2a.evaluation.proposal_metrics import EvaluationConfig
+from flowr2a.flow.sampler import SamplingConfig
+from flowr2a.training.datamodule import DenseRewardDataModule
+from flowr2a.training.planners import check_overrides, planner_kind, planner_module
+from flowr2a.training.stages import StagesConfig
+
+
+def build_data(cfg: DictConfig):
+    """The label job, data module and inference configs, checked before any data is labeled."""
+    job, vocab = job_from_config(cfg)
+    sampler = SamplerConfig.from_dict(plain(cfg, "sampler"))
+    sampling = from_dict(SamplingConfig, plain(cfg, "sampling"), "sampling")
+    evaluation = from_dict(EvaluationConfig, plain(cfg, "evaluation"), "evaluation")
+    stages = from_dict(StagesConfig, plain(cfg, "stages"), "stages")
+    label_workers = available_cores() if cfg.label_workers is None else int(cfg.label_workers)
+    data = DenseRewardDataModule(
+        job, vocab, sampler, int(cfg.batch_size), int(cfg.num_workers), label_workers, stages
+    )
+    return job, data, sampling, evaluation
+
+
+def build(cfg: DictConfig, overrides: list[str] = ()):
+    """Every config checked and every object built before any data is labeled or any step is taken."""
+    if "max_epochs" in cfg.trainer:
+        raise ValueError(
+            f"trainer.max_epochs={cfg.trainer.max_epochs}: the epochs are stages.stage1_epochs and "
+            "stages.stage2_epochs (the Trainer runs their sum)"
+        )
+    check_overrides(planner_kind(cfg), list(overrides))
+    job, data, sampling, evaluation = build_data(cfg)
+    return job, planner_module(cfg), data, sampling, evaluation
+
+
+def logger_for(cfg: DictConfig, run_dir: Path):
+    kind = cfg.logger.kind
+    if kind == "csv":
+        return L.pytorch.loggers.CSVLogger(run_dir, name="logs")
+    if kind == "tensorboard":
+        return L.pytorch.loggers.TensorBoardLogger(run_dir, name="logs")
+    raise ValueError(f"logger.kind={kind!r}; allowed: 'csv', 'tensorboard'")
+
+
+def load_trained(module_class, checkpoint: Path, cfg: DictConfig):
+    """A trained module with this config's inference knobs (a baseline's `model.inference_*`) applied."""
+    module = module_class.load_from_checkpoint(checkpoint, map_location="cpu")
+    if hasattr(module, "apply_inference_knobs"):
+        module.apply_inference_knobs(plain(cfg, "model"))
+    return module
