@@ -1,134 +1,80 @@
-"""Labeling throughput: scenes/s of the dense labeling (world generation, batched scoring of the whole
-vocabulary and the human, KDE density, inputs and targets, encoding) at V = 1024 and V = 8192, on one
-core, with the reference scorer's time for the same vocabulary measured on a subset side by side.
+"""Labeling throughput of a fresh store on this machine, as a user runs it: `label.py` on an empty data root
+with every core (its default worker count), V = 1024 unless --vocab-size; the vocabulary build
+(`split=none`) timed apart from the labeling of the scenes (world generation, the reference plan,
+scoring the vocabulary and the human, density, inputs and targets, the store's files). With --baseline,
+the same in an earlier checkout, side by side. Peak memory: the largest resident set of any process.
 
-The reference scorer works trajectory by trajectory, so its time per scene is its measured time per
-trajectory times V (linear by construction); the batched figure is measured on whole scenes.
+Target (issue 13): >= 10 scenes/s on the 2 cores for the default store, world generation included.
 
-    python benchmarks/bench_labeling.py [--logs 2] [--sizes 1024 8192] [--reference-subset 24]
+    python benchmarks/bench_labeling.py [--logs 60 10 10] [--vocab-size 1024] [--baseline ../base]
 """
 
 from __future__ import annotations
 
-import os
-
-for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
-    os.environ[_var] = "1"  # one core: set before numpy loads its BLAS
-
 import argparse
-import dataclasses
+import json
+import resource
+import subprocess
+import sys
 import tempfile
 import time
 from pathlib import Path
 
-import numpy as np
-
-from flowr2a.data.config import DataConfig
-from flowr2a.data.density import score_density
-from flowr2a.data.features import FeatureConfig, build_features
-from flowr2a.data.label_schema import encode
-from flowr2a.data.labeling import LabelJob
-from flowr2a.data.pipeline import field_specs
-from flowr2a.data.store_files import write_npz
-from flowr2a.data.vocabulary import VocabConfig, build_vocabulary
-from flowr2a.sim.config import ScorerConfig
-from flowr2a.sim.reference import score_reference
-from flowr2a.sim.scorer import clear_cache, score
-from flowr2a.world.config import WorldConfig
-from flowr2a.world.generator import generate_log
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from side_by_side import check_baseline, load_average, ratio, run_in
 
 
-def timed(fn, *args):
-    start = time.perf_counter()
-    out = fn(*args)
-    return time.perf_counter() - start, out
-
-
-def label_breakdown(job: LabelJob, vocab: np.ndarray, logs: int) -> dict[str, float]:
-    """Seconds per scene of each labeling stage, over `logs` logs (cold scorer caches, as in labeling)."""
-    totals = dict.fromkeys(("world", "vocabulary", "human", "density", "features", "encode"), 0.0)
-    scenes_done = 0
-    for log in range(logs):
-        seconds, scenes = timed(generate_log, job.world, job.data.seed, "bench", log)
-        totals["world"] += seconds
-        for scene in scenes:
-            clear_cache()
-            seconds, result = timed(score, scene, vocab, job.label_scorer)
-            totals["vocabulary"] += seconds
-            totals["human"] += timed(score, scene, scene.human_poses[None], job.label_scorer)[0]
-            totals["density"] += timed(
-                score_density, getattr(result, job.data.density.metric), job.data.density
-            )[0]
-            totals["features"] += timed(build_features, scene, job.features)[0]
-            totals["encode"] += timed(encode, result, True)[0]
-            scenes_done += 1
-    return {k: v / scenes_done for k, v in totals.items()}
-
-
-def stored_bytes_per_scene(job: LabelJob, size: int) -> tuple[int, int]:
-    """(labels, inputs + targets + identifiers) bytes per scene in the memory-mapped field files."""
-    specs = field_specs(job, size)
-    nbytes = {name: int(np.prod(shape)) * dtype.itemsize for name, (shape, dtype) in specs.items()}
-    labels = sum(v for k, v in nbytes.items() if k.startswith(("vocab.", "human.")))
-    return labels, sum(nbytes.values()) - labels
-
-
-def scene_archive_bytes(job: LabelJob, logs: int) -> float:
-    """Mean compressed bytes of a stored Scene (scenes.npz), over `logs` logs."""
-    with tempfile.TemporaryDirectory() as tmp:
-        sizes = []
-        for log in range(logs):
-            for scene in generate_log(job.world, job.data.seed, "bench", log):
-                write_npz(Path(tmp) / "s.npz", scene.to_arrays(), compress=True)
-                sizes.append((Path(tmp) / "s.npz").stat().st_size)
-    return float(np.mean(sizes))
-
-
-def reference_seconds_per_trajectory(job: LabelJob, vocab: np.ndarray, subset: int) -> float:
-    scene = generate_log(job.world, job.data.seed, "bench", 0)[0]
-    picks = np.linspace(0, len(vocab) - 1, subset).astype(int)
-    seconds, _ = timed(score_reference, scene, vocab[picks], job.label_scorer)
-    return seconds / subset
+def measure(args: dict) -> dict:
+    """Seconds of the vocabulary and of labeling the splits, scenes labeled, peak RSS (MiB)."""
+    with tempfile.TemporaryDirectory() as root:
+        train, val, test = args["logs"]
+        common = [
+            sys.executable, "label.py", f"data.root={root}", f"hydra.run.dir={root}/hydra",
+            f"data.train.num_logs={train}", f"data.val.num_logs={val}", f"data.test.num_logs={test}",
+            f"vocab.size={args['vocab_size']}",
+        ]  # fmt: skip
+        seconds = {}
+        for name, split in (("vocabulary", "none"), ("labeling", "all")):
+            start = time.perf_counter()
+            subprocess.run([*common, f"split={split}"], check=True, capture_output=True, text=True)
+            seconds[name] = time.perf_counter() - start
+        frames = 4  # conf/world: log.frames_per_log
+        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        return {**seconds, "scenes": (train + val + test) * frames, "peak_mib": peak}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(
         description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
     )
-    parser.add_argument("--logs", type=int, default=2, help="logs per size (4 scenes each)")
-    parser.add_argument("--sizes", type=int, nargs="+", default=[1024, 8192])
-    parser.add_argument("--reference-subset", type=int, default=24)
+    parser.add_argument("--logs", type=int, nargs=3, default=[60, 10, 10], help="train / val / test logs")
+    parser.add_argument("--vocab-size", type=int, default=1024)
+    parser.add_argument("--baseline", default=None, help="a checkout of an earlier commit to compare with")
+    parser.add_argument("--measure", default=None, help=argparse.SUPPRESS)
     args = parser.parse_args()
-    if hasattr(os, "sched_setaffinity"):
-        os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    job = LabelJob(WorldConfig(), ScorerConfig(), FeatureConfig(), DataConfig())
-    print(f"one core; {args.logs} logs x {job.world.log.frames_per_log} frames per size")
+    if args.measure is not None:
+        print(json.dumps(measure(json.loads(args.measure))))
+        return
+    baseline = check_baseline(args.baseline)
+    settings = {"logs": args.logs, "vocab_size": args.vocab_size}
     print(
-        f"stored Scene (scenes.npz, compressed): {scene_archive_bytes(job, args.logs) / 1024:.0f} KiB per scene"
+        f"label.py on a fresh data root, {sum(args.logs) * 4} scenes, V = {args.vocab_size}; {load_average()}"
     )
-    columns = (
-        "V",
-        "labels KiB",
-        "features KiB",
-        "vocab build s",
-        "s/scene",
-        "scenes/s",
-        "reference s/scene",
-        "ratio",
-    )
-    print(" ".join(f"{c:>{max(len(c), 6)}}" for c in columns) + "  breakdown s/scene")
-    for size in args.sizes:
-        vocab_cfg = dataclasses.replace(VocabConfig(), size=size)
-        build_seconds, vocab = timed(build_vocabulary, job.world, vocab_cfg)
-        stages = label_breakdown(job, vocab, args.logs)
-        per_scene = sum(stages.values())
-        reference = reference_seconds_per_trajectory(job, vocab, args.reference_subset) * size
-        reference += per_scene - stages["vocabulary"]  # the same world, features and encoding around it
-        breakdown = " ".join(f"{k}={v:.3f}" for k, v in stages.items())
-        labels, features = stored_bytes_per_scene(job, size)
-        row = (size, labels / 1024, features / 1024, build_seconds, per_scene, 1 / per_scene, reference)
-        cells = [f"{v:>{max(len(c), 6)}.{0 if c == 'V' else 2}f}" for c, v in zip(columns, row)]
-        print(" ".join(cells) + f" {reference / per_scene:>6.0f}  {breakdown}")
+    here = Path(__file__).resolve().parents[1]
+    rows = [("current", run_in(here, Path(__file__).resolve(), settings))]
+    if baseline:
+        rows.append(("baseline", run_in(baseline, Path(__file__).resolve(), settings)))
+    print(f"{'tree':<9} {'vocabulary s':>12} {'labeling s':>10} {'scenes/s':>9} {'peak MiB':>9}")
+    for name, r in rows:
+        rate = r["scenes"] / r["labeling"]
+        print(f"{name:<9} {r['vocabulary']:12.1f} {r['labeling']:10.1f} {rate:9.2f} {r['peak_mib']:9.0f}")
+    if baseline:
+        (_, new), (_, old) = rows
+        print(
+            f"labeling speed-up {ratio(old['labeling'], new['labeling'])}, "
+            f"vocabulary {ratio(old['vocabulary'], new['vocabulary'])}"
+        )
+    print(load_average())
 
 
 if __name__ == "__main__":
