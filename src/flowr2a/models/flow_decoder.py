@@ -62,7 +62,7 @@ def sinusoidal_embedding(values: Tensor, dim: int, max_period: float = 10000.0) 
 
 def modulate(x: Tensor, shift: Tensor, scale: Tensor) -> Tensor:
     """AdaLN: normalised x, scaled and shifted per proposal. x (B, N, W, D); shift, scale (B, N, 1, D)."""
-    return x * (1 + scale) + shift
+    return torch.addcmul(shift, x, 1 + scale)  # x (1 + scale) + shift in one pass over x
 
 
 class Attention(nn.Module):
@@ -125,16 +125,16 @@ class DecoderBlock(nn.Module):
 
         # 1. Self-attention: a proposal's waypoints see each other, never another proposal's.
         h = modulate(self.norms[0](x), shift[0], scale[0]).view(B * N, W, D)
-        x = x + gate[0] * self.self_attn(h, h).view(B, N, W, D)
+        x = torch.addcmul(x, gate[0], self.self_attn(h, h).view(B, N, W, D))  # x + gate * sublayer
         # 2. Context cross-attention: all N * W tokens of a scene query the scene's tokens at once.
         h = modulate(self.norms[1](x), shift[1], scale[1]).view(B, N * W, D)
-        x = x + gate[1] * self.context_attn(h, context).view(B, N, W, D)
+        x = torch.addcmul(x, gate[1], self.context_attn(h, context).view(B, N, W, D))
         # 3. Agent cross-attention, with dropout on its output.
         h = modulate(self.norms[2](x), shift[2], scale[2]).view(B, N * W, D)
-        x = x + gate[2] * self.agent_dropout(self.agent_attn(h, agents)).view(B, N, W, D)
+        x = torch.addcmul(x, gate[2], self.agent_dropout(self.agent_attn(h, agents)).view(B, N, W, D))
         # 4. FFN.
         h = modulate(self.norms[3](x), shift[3], scale[3])
-        return x + gate[3] * self.ffn(h)
+        return torch.addcmul(x, gate[3], self.ffn(h))
 
 
 class FlowDecoder(nn.Module):
