@@ -12,7 +12,7 @@ import numpy as np
 from flowr2a.world.agents import Agent
 from flowr2a.world.config import WorldConfig
 from flowr2a.world.geometry import Path
-from flowr2a.world.log_simulator import step_agents
+from flowr2a.world.log_simulator import Routes, step_agents
 from flowr2a.world.map_builder import MapLayout, build_layout
 from flowr2a.world.road_map import MapLayer
 from flowr2a.world.scene import DrivingCommand, Scene
@@ -45,10 +45,11 @@ def run_log(
     """(steps, N, 5) box states of every agent (the ego is agents[0]) and (steps, 5) the ego's rear axle."""
     record = np.zeros((steps, len(agents), 5))
     ego_rear = np.zeros((steps, 5))  # x, y, heading, speed of the ego rear axle, lateral offset
+    routes = Routes.of(agents)
     for k in range(steps):
         time = k * DT - WARMUP
         lateral = agents[0].lateral  # the ego's offset at `time`, before the step updates it
-        boxes = step_agents(agents, time, DT, plan, cfg.traffic, behaviour)
+        boxes = step_agents(agents, time, DT, plan, cfg.traffic, behaviour, routes)
         record[k] = boxes
         ego = agents[0]
         # step_agents moved the agents already; the ego pose at `time` is the box minus the centre offset.
