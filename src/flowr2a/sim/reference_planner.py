@@ -53,35 +53,42 @@ def _red_light_stops(scene: Scene, path: Path) -> list[float]:
 
 
 def idm_rollouts(
-    scene: Scene, path: Path, target_speeds: np.ndarray, cfg: ReferencePlannerConfig
+    scene: Scene, paths: list[Path], target_speeds: np.ndarray, cfg: ReferencePlannerConfig
 ) -> np.ndarray:
-    """(F, T, 3) global poses of IDM rides along `path` from the ego's projection, one per target speed."""
-    s0, _ = path.project(scene.ego_state[None, :2])
-    s = np.full(len(target_speeds), float(s0[0]))
-    v = np.full(len(target_speeds), float(scene.ego_state[3]))
+    """(len(paths) x F, T, 3) global poses of IDM rides along each path from the ego's projection, one per
+    target speed (path-major), all riders stepped together.
+
+    The forecast objects move at constant velocity, so every refresh's object positions are known up front:
+    they are projected onto each path once, and the loop is the IDM arithmetic alone.
+    """
     forecast, sizes = scene.object_states[0], scene.object_sizes
-    stops = np.asarray(_red_light_stops(scene, path))
-    corridor = cfg.ego_half_width + 0.5 * sizes[:, 1]
+    refreshes = np.arange(0, cfg.horizon_steps, cfg.lead_refresh_steps)  # (U,) steps that look for a lead
+    # (R,) riders: path p, speed f at row p * F + f.
+    path_of = np.repeat(np.arange(len(paths)), len(target_speeds))
+    v_target = np.tile(target_speeds, len(paths))
+    s = np.concatenate([np.full(len(target_speeds), float(path.project(scene.ego_state[None, :2])[0][0]))
+                        for path in paths])  # fmt: skip
+    v = np.full(len(s), float(scene.ego_state[3]))
+    corridor = cfg.ego_half_width + 0.5 * sizes[:, 1]  # (K,)
+    leads = [_lead_candidates(scene, path, refreshes, cfg) for path in paths]  # per path: (U, K) s, |d|, v
+    s_obj = np.stack([lead[0] for lead in leads])[path_of]  # (R, U, K)
+    ahead_in_lane = (np.stack([lead[1] for lead in leads]) < corridor)[path_of]  # (R, U, K)
+    along = np.stack([lead[2] for lead in leads])[path_of]  # (R, U, K)
+    stops = [np.asarray(_red_light_stops(scene, path)) for path in paths]
     lead_gap, lead_speed = np.full(len(s), np.inf), np.zeros(len(s))
-    poses = []
+    arclengths = []
     for step in range(cfg.horizon_steps):
         if step % cfg.lead_refresh_steps == 0:
+            u = step // cfg.lead_refresh_steps
             lead_gap, lead_speed = np.full(len(s), np.inf), np.zeros(len(s))
-            if len(forecast):  # the forecast does not depend on the speed: project it once for all riders
-                xy = forecast[:, :2] + step * cfg.dt * forecast[:, 3:5]
-                s_obj, d_obj = path.project(xy)
-                heading = path.pose_at(s_obj)[:, 2]
-                along = np.maximum(0.0, forecast[:, 3] * np.cos(heading) + forecast[:, 4] * np.sin(heading))
-                gaps = s_obj[None] - s[:, None] - cfg.ego_front - 0.5 * sizes[None, :, 0]  # (F, K)
-                gaps = np.where((s_obj[None] > s[:, None]) & (np.abs(d_obj) < corridor)[None], gaps, np.inf)
+            if forecast.shape[0]:  # the forecast does not depend on the speed: projected once for all riders
+                gaps = s_obj[:, u] - s[:, None] - cfg.ego_front - 0.5 * sizes[None, :, 0]  # (R, K)
+                gaps = np.where((s_obj[:, u] > s[:, None]) & ahead_in_lane[:, u], gaps, np.inf)
                 nearest = gaps.argmin(1)
-                lead_gap = gaps[np.arange(len(s)), nearest]
-                lead_speed = np.where(np.isfinite(lead_gap), along[nearest], 0.0)
-            for stop in stops:  # red lights at t0 are standing obstacles at the connector entry
-                gap = stop - s - cfg.ego_front
-                closer = (gap > -0.5) & (gap < lead_gap)
-                lead_gap = np.where(closer, np.maximum(gap, 0.0), lead_gap)
-                lead_speed = np.where(closer, 0.0, lead_speed)
+                rows = np.arange(len(s))
+                lead_gap = gaps[rows, nearest]
+                lead_speed = np.where(np.isfinite(lead_gap), along[rows, u, nearest], 0.0)
+            lead_gap, lead_speed = _red_lights_ahead(s, path_of, stops, lead_gap, lead_speed, cfg)
         desired = (
             cfg.min_gap
             + v * cfg.headway
@@ -93,11 +100,41 @@ def idm_rollouts(
                 (np.maximum(desired, cfg.min_gap) / np.maximum(lead_gap, cfg.min_gap)) ** 2,
                 0.0,
             )
-        accel = cfg.max_accel * (1 - (v / np.maximum(target_speeds, 0.1)) ** cfg.exponent - interaction)
+        accel = cfg.max_accel * (1 - (v / np.maximum(v_target, 0.1)) ** cfg.exponent - interaction)
         v = np.maximum(0.0, v + np.clip(accel, -cfg.max_decel, cfg.max_accel) * cfg.dt)
         s = s + v * cfg.dt
-        poses.append(path.pose_at(s))
-    return np.stack(poses, axis=1)
+        arclengths.append(s)
+    ride = np.stack(arclengths, axis=1)  # (R, T)
+    return np.concatenate([paths[p].pose_at(ride[path_of == p]) for p in range(len(paths))])  # (R, T, 3)
+
+
+def _lead_candidates(scene: Scene, path: Path, refreshes: np.ndarray, cfg: ReferencePlannerConfig):
+    """(U, K) arclength, |lateral offset| and speed along the path of every forecast object at each refresh."""
+    forecast = scene.object_states[0]
+    if not forecast.shape[0]:
+        empty = np.zeros((len(refreshes), 0))
+        return empty, empty, empty
+    xy = forecast[None, :, :2] + (refreshes * cfg.dt)[:, None, None] * forecast[None, :, 3:5]  # (U, K, 2)
+    s_obj, d_obj = path.project(xy.reshape(-1, 2))
+    heading = path.pose_at(s_obj)[:, 2]
+    along = np.maximum(
+        0.0,
+        forecast[:, 3] * np.cos(heading).reshape(xy.shape[:2])
+        + forecast[:, 4] * np.sin(heading).reshape(xy.shape[:2]),
+    )
+    return s_obj.reshape(xy.shape[:2]), np.abs(d_obj).reshape(xy.shape[:2]), along
+
+
+def _red_lights_ahead(s, path_of, stops, lead_gap, lead_speed, cfg: ReferencePlannerConfig):
+    """Red lights at t0 are standing obstacles at the connector entry of each rider's path."""
+    for p, path_stops in enumerate(stops):
+        riders = path_of == p
+        for stop in path_stops:
+            gap = stop - s[riders] - cfg.ego_front
+            closer = (gap > -0.5) & (gap < lead_gap[riders])
+            lead_gap[riders] = np.where(closer, np.maximum(gap, 0.0), lead_gap[riders])
+            lead_speed[riders] = np.where(closer, 0.0, lead_speed[riders])
+    return lead_gap, lead_speed
 
 
 def plan_reference(scene: Scene, cfg: ReferencePlannerConfig | None = None) -> np.ndarray:
@@ -108,12 +145,8 @@ def plan_reference(scene: Scene, cfg: ReferencePlannerConfig | None = None) -> n
     cfg = cfg or ReferencePlannerConfig()
     limit = _speed_limit(scene, cfg)
     speeds = np.asarray(cfg.speed_fractions) * limit
-    global_poses = np.concatenate(
-        [
-            idm_rollouts(scene, Path(offset_polyline(scene.road_map.route_centerline, offset)), speeds, cfg)
-            for offset in cfg.lateral_offsets
-        ]
-    )  # (paths x speeds, 40, 3)
+    paths = [Path(offset_polyline(scene.road_map.route_centerline, offset)) for offset in cfg.lateral_offsets]
+    global_poses = idm_rollouts(scene, paths, speeds, cfg)  # (paths x speeds, 40, 3)
     heading = np.angle(np.exp(1j * (global_poses[..., 2] - scene.ego_state[2])))
     ego = np.concatenate([scene.to_ego_frame(global_poses[..., :2]), heading[..., None]], axis=-1)
     # PDM-Closed scores its proposals together (one EP normaliser), with no history and no human filter.
