@@ -10,7 +10,8 @@ import pytest
 from builders import make_scene, straight_plan
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.reference import score_reference
-from flowr2a.sim.scorer import score
+from flowr2a.sim.result import SCALAR_METRICS
+from flowr2a.sim.scorer import score, score_sets
 from flowr2a.world.road_map import MapLayer
 
 SCORERS = [score, score_reference]
@@ -108,3 +109,21 @@ def test_a_wide_lane_keeping_threshold_works():
     config = dataclasses.replace(ScorerConfig(), lane_keeping_deviation=2.5)
     r = score(make_scene(ego_y=-5.25 + 0.6), straight_plan(10.0)[None], config)
     assert float(r.lk[0]) == 1.0
+
+
+def test_sets_scored_together_equal_their_own_calls():
+    """score_sets simulates several sets in one batch, yet each set's EP normaliser (batch mode), ep_safe
+    maximum and human filter are its own: the results equal one score call per set."""
+    scene = make_scene()
+    sets = [
+        np.stack([straight_plan(10.0), straight_plan(14.0), straight_plan(10.0, y=-1.0)]),
+        np.stack([straight_plan(6.0, accel=-1.0), straight_plan(12.0)]),
+    ]
+    for config in (ScorerConfig(), ScorerConfig(ep_normalisation="batch")):
+        together = score_sets(scene, sets, config)
+        for result, trajectories in zip(together, sets):
+            alone = score(scene, trajectories, config)
+            for name in SCALAR_METRICS:
+                np.testing.assert_array_equal(getattr(result, name), getattr(alone, name), err_msg=name)
+            np.testing.assert_array_equal(result.states, alone.states)
+        assert together[0].ep_safe.max() == 1.0 and together[1].ep_safe.max() == 1.0  # normalised per set

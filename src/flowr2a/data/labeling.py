@@ -13,7 +13,7 @@ from flowr2a.data.density import score_density
 from flowr2a.data.features import FeatureConfig, build_features
 from flowr2a.data.label_schema import encode
 from flowr2a.sim.config import ScorerConfig
-from flowr2a.sim.scorer import score
+from flowr2a.sim.scorer import score_sets
 from flowr2a.world.config import WorldConfig
 from flowr2a.world.generator import generate_log
 from flowr2a.world.scene import Scene
@@ -44,10 +44,10 @@ class LabelJob:
 def label_scene(scene: Scene, vocab: np.ndarray, job: LabelJob) -> dict[str, np.ndarray]:
     """Encoded labels, density, inputs, targets and identifiers of one scene (no leading axis)."""
     scorer = job.label_scorer
-    vocab_result = score(scene, vocab, scorer)  # (V,) metrics, V x (40 | 8, 2) arrays
-    # The logged 8 poses at 0.5 s, as NAVSIM scores the human. Alone, its batch-normalised EP equals the
-    # pairwise one (normaliser: max of the reference plan and itself).
-    human_result = score(scene, scene.human_poses[None], scorer)
+    # (V,) metrics, V x (40 | 8, 2) arrays; and the logged 8 poses at 0.5 s, as NAVSIM scores the human,
+    # as a set of its own (alone, its batch-normalised EP equals the pairwise one: the normaliser is the
+    # max of the reference plan and itself), simulated in the same batch.
+    vocab_result, human_result = score_sets(scene, [vocab, scene.human_poses[None]], scorer)
     row = {f"vocab.{k}": v for k, v in encode(vocab_result, packed=True).items()}
     row.update({f"human.{k}": v[0] for k, v in encode(human_result, packed=False).items()})
     row["vocab.density"] = score_density(getattr(vocab_result, job.data.density.metric), job.data.density)

@@ -5,8 +5,8 @@ Several inference-only points of one trained model (CFG scales, N, K, t_init and
 weights, a baseline's inference weights) are evaluated in one pass over the split: each batch is perceived
 once, every point draws its proposals from its own generator (seeded as a single-point evaluation seeds
 it, so a point's numbers do not depend on which others share the pass), and each scene is simulated in
-one scorer call holding the anchor and every point's proposals (exact: with EP normalised pairwise every
-trajectory's metrics are its own).
+one scorer call holding the anchor and every point's proposals as sets, each scored exactly as on its
+own (`score_sets`).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.flowr2a import FlowR2A
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.scene_pool import ScenePool
-from flowr2a.sim.scorer import score
+from flowr2a.sim.scorer import score_sets
 
 
 @dataclass
@@ -140,24 +140,14 @@ def evaluate_points(
 
 def scene_records(scene, anchor, proposals, selector_scores, cfgs, scorer: ScorerConfig):
     """One scene: the anchor's metrics and each point's proposal metrics (a module-level function for the
-    pool). With pairwise EP normalisation every trajectory's metrics are its own, so the anchor and all
-    points' proposals share one scorer call; with batch normalisation each set is scored on its own."""
+    pool). The anchor and every point's proposals are sets of one scorer call, each scored as on its own."""
     sets = [np.asarray(anchor, dtype=np.float64)[None]] + [np.asarray(p, dtype=np.float64) for p in proposals]
-    if scorer.ep_normalisation == "pairwise":
-        results = split_result(score(scene, np.concatenate(sets), scorer), [len(s) for s in sets])
-    else:
-        results = [score(scene, s, scorer) for s in sets]
+    results = score_sets(scene, sets, scorer)
     anchor_metrics = metrics_of_scored(results[0], 0)
     return anchor_metrics, [
         selection_metrics(result, np.asarray(s, dtype=np.float64), cfg)
         for result, s, cfg in zip(results[1:], selector_scores, cfgs)
     ]
-
-
-def split_result(result, sizes: list[int]) -> list:
-    """A ScoreResult of concatenated trajectory sets -> one result per set (per-trajectory fields sliced)."""
-    bounds = np.cumsum([0, *sizes])
-    return [result.select(slice(a, b)) for a, b in zip(bounds[:-1], bounds[1:])]
 
 
 PLANNER_NAMES = {"flowr2a": "FlowR2A", "transfuser": "Transfuser", "hydra_mdp": "Hydra-MDP",

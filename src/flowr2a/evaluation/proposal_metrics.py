@@ -86,8 +86,7 @@ def selection_metrics(
 
 
 def metrics_of_scored(result: ScoreResult, index: int) -> dict[str, float]:
-    """The Table 1 / 2 columns (and Table 3's) of trajectory `index` of a scored set. None of them depends
-    on the other trajectories of the set when EP is normalised pairwise (unlike `ep_safe`)."""
+    """The Table 1 / 2 columns (and Table 3's) of trajectory `index` of a scored set."""
     return {
         m: float(getattr(result, m)[index]) for m in dict.fromkeys(V1_COLUMNS + V2_COLUMNS + QUALITY_METRICS)
     }

@@ -192,31 +192,53 @@ def score(
     previous_states: np.ndarray | None = None,
 ) -> ScoreResult:
     """Simulate and score (P, 8|40, 3) ego-frame trajectories; `previous_states` (P, 41, 11) enables EC."""
+    return score_sets(scene, [trajectories], config, [previous_states])[0]
+
+
+def score_sets(
+    scene: Scene,
+    sets: list[np.ndarray],
+    config: ScorerConfig | None = None,
+    previous_states: list[np.ndarray | None] | None = None,
+) -> list[ScoreResult]:
+    """Several trajectory sets of one scene, each scored exactly as its own `score` call would score it (EP
+    normalised over that set, ep_safe's maximum within it), all simulated and checked in one batch."""
     config = config or ScorerConfig()
-    trajectories = validate_poses(trajectories)
-    if previous_states is not None:
-        previous_states = np.asarray(previous_states, dtype=np.float64)
-        if not np.isfinite(previous_states).all():
-            raise ValueError("previous_states contains NaN or infinite values")
-    if previous_states is not None and previous_states.shape != (len(trajectories), 41, 11):
-        raise ValueError(
-            f"previous_states must be {(len(trajectories), 41, 11)}; got {previous_states.shape}"
-        )
+    sets = [validate_poses(t) for t in sets]
+    previous_states = [_checked_previous(p, len(t)) for p, t in zip(previous_states or [None] * len(sets), sets)]
     context = scene_context(scene, config)
     # One batch: the reference plan (EP's normaliser), the human's 8 logged poses (the human filter; NAVSIM
-    # uses get_future_trajectory(8)) and the trajectories. Every per-trajectory quantity is independent of
-    # the batch, so simulating them together gives each one's own states and sub-scores.
+    # uses get_future_trajectory(8)) and the sets. Every per-trajectory quantity is independent of the batch,
+    # so simulating them together gives each one's own states and sub-scores.
     extra = [scene.human_poses[None]] if config.human_filter else []
     plans = np.concatenate(
-        [scene.reference_trajectory[None], *[_as_40_knots(p) for p in extra], _as_40_knots(trajectories)]
+        [scene.reference_trajectory[None], *[_as_40_knots(p) for p in extra], *[_as_40_knots(t) for t in sets]]
     )
     states_all = simulate(scene.ego_state, plans, config)
     m_all = evaluate_states(scene, states_all, config, context)
-    first = 1 + len(extra)
     ref = {k: v[0] for k, v in m_all.items()}
-    m = {k: v[first:] for k, v in m_all.items()}
-    states = states_all[first:]
+    human = _human_alone({k: v[1:2] for k, v in m_all.items()}, config) if config.human_filter else None
+    bounds = np.cumsum([1 + len(extra), *(len(t) for t in sets)])
+    return [
+        _set_result(scene, {k: v[a:b] for k, v in m_all.items()}, states_all[a:b], ref, human, previous, config)
+        for a, b, previous in zip(bounds[:-1], bounds[1:], previous_states)
+    ]
 
+
+def _checked_previous(previous_states: np.ndarray | None, count: int) -> np.ndarray | None:
+    if previous_states is None:
+        return None
+    previous_states = np.asarray(previous_states, dtype=np.float64)
+    if not np.isfinite(previous_states).all():
+        raise ValueError("previous_states contains NaN or infinite values")
+    if previous_states.shape != (count, 41, 11):
+        raise ValueError(f"previous_states must be {(count, 41, 11)}; got {previous_states.shape}")
+    return previous_states
+
+
+def _set_result(scene, m: dict, states, ref: dict, human: dict | None, previous_states, config) -> ScoreResult:
+    """One set's scores from its per-trajectory quantities: comfort over the history, EP against the
+    reference plan (pairwise, or over the set), the aggregates and the human filter."""
     m["hc"] = history_comfort(states, scene.ego_history, config).astype(float)
     m["ec"] = (
         extended_comfort(states, previous_states, config).astype(float)
@@ -239,10 +261,7 @@ def score(
     m["ep_safe"] = aggregate.safety_masked_progress(m["ep"], m["nc"], m["ttc"])
     m["pdms"] = aggregate.pdms(m, config)
     m["pdm_score"] = aggregate.epdms(m, config, with_ec=False)
-    filtered = m
-    if config.human_filter:
-        human = _human_alone({k: v[1:2] for k, v in m_all.items()}, config)
-        filtered = aggregate.human_filtered(m, human)
+    filtered = aggregate.human_filtered(m, human) if human is not None else m
     m["epdms"] = aggregate.epdms(filtered, config)
     return ScoreResult(states=states, **m)
 
