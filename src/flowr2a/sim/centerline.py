@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+NEIGHBOURS = ((0, 0), (-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
+
 
 class Centerline:
     """A polyline split into short segments, with a KD-tree over segment midpoints for exact nearest queries.
@@ -47,31 +49,44 @@ class Centerline:
         return np.sqrt(off_x**2 + off_y**2), self.cumulative[segments] + u * self.length[segments]
 
     def farther_than(self, points: np.ndarray, threshold: float) -> np.ndarray:
-        """(N, 2) -> (N,) distance to the polyline > threshold, exactly, without the full search.
+        """(N, 2) -> (N,) distance to the polyline > threshold, exactly, through a hash grid of segments.
 
-        A segment within the threshold has its midpoint within threshold + L/2, so only midpoints inside
-        that radius are candidates: none proves "yes"; a candidate segment within the threshold proves
-        "no"; fewer than k candidates are all of them; k candidates and none within need the full search.
+        A segment within the threshold has its midpoint within radius = threshold + L/2 of the point, so
+        with cells a little wider than that radius its midpoint lies in the point's cell or one of the
+        eight around it: those segments are all the candidates, and a point with none is farther.
         """
         if threshold <= 0:
             raise ValueError(f"lane_keeping_deviation={threshold} must be > 0 m")
-        radius = threshold + self.half_max
-        # Midpoints are <= 2 half_max apart along the line, so a radius of threshold + half_max rarely
-        # holds more than 4 of them; k = 4 keeps the query cheap and the rare full ones are checked below.
-        k = min(4, len(self.start))
-        mid_dist, seg = self.tree.query(points, k=k, distance_upper_bound=radius)
-        seg, mid_dist = seg.reshape(len(points), -1), mid_dist.reshape(len(points), -1)  # (N, k)
-        out = np.ones(len(points), dtype=bool)
-        rest = np.flatnonzero(np.isfinite(mid_dist[:, 0]))
-        if len(rest):
-            missing = ~np.isfinite(mid_dist[rest])  # the tree pads absent neighbours with inf, id = size
-            dist, _ = self._to_segments(points[rest], np.where(missing, 0, seg[rest]))
-            far = np.where(missing, np.inf, dist).min(1) > threshold
-            out[rest] = far
-            unsure = rest[far & np.isfinite(mid_dist[rest, -1])]
-            if len(unsure) and k < len(self.start):
-                out[unsure] = self.nearest(points[unsure])[0] > threshold
-        return out
+        cell = 1.001 * (threshold + self.half_max)  # the margin keeps float rounding off the cell bounds
+        mid = 0.5 * (self.start + self.end)  # (S, 2)
+        lo = np.array([points[:, 0].min(), points[:, 1].min()]) - 1.5 * cell  # every point at least a cell in
+        shape = (
+            np.floor((np.array([points[:, 0].max(), points[:, 1].max()]) - lo) / cell).astype(np.int64) + 2
+        )
+        point_cell = np.floor((points - lo) / cell).astype(np.int64)  # (N, 2), in [1, shape - 2]
+        mid_cell = np.floor((mid - lo) / cell).astype(np.int64)
+        inside = ((mid_cell >= 0) & (mid_cell < shape)).all(axis=1)
+        segment = np.flatnonzero(inside)  # segments whose midpoint can be a candidate of some point
+        key = mid_cell[inside, 1] * shape[0] + mid_cell[inside, 0]
+        order = np.argsort(key, kind="stable")
+        segment, key = segment[order], key[order]
+        count = np.bincount(key, minlength=shape[0] * shape[1])  # midpoints per cell
+        start = np.cumsum(count) - count
+        # Points whose 3 x 3 block holds no midpoint at all are farther: only the others are tested.
+        occupied = (count > 0).reshape(shape[1], shape[0])  # (rows y, columns x)
+        block = np.zeros_like(occupied)
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                block[1:-1, 1:-1] |= occupied[1 + dy : shape[1] - 1 + dy, 1 + dx : shape[0] - 1 + dx]
+        candidates = np.flatnonzero(block[point_cell[:, 1], point_cell[:, 0]])
+        within = np.zeros(len(points), dtype=bool)
+        for dx, dy in NEIGHBOURS:  # the own cell first: a point found within leaves the search
+            cells = (point_cell[candidates, 1] + dy) * shape[0] + point_cell[candidates, 0] + dx
+            owner, slot = _ragged(start[cells], count[cells])
+            dist, _ = self._to_segments(points[candidates[owner]], segment[slot][:, None])  # (pairs, 1)
+            within[candidates[owner[dist[:, 0] <= threshold]]] = True
+            candidates = candidates[~within[candidates]]
+        return ~within
 
     def nearest(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(N, 2) -> distance (N,) to the polyline and arclength (N,) of the nearest point on it."""
@@ -90,3 +105,9 @@ class Centerline:
             if not len(todo):
                 break
         return out_d, out_s
+
+
+def _ragged(first: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(owner, value) of the integer ranges first[i] .. first[i] + count[i] - 1."""
+    owner = np.repeat(np.arange(len(first)), count)
+    return owner, np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + first[owner]
