@@ -204,30 +204,30 @@ class TTCEvents:
     offset: np.ndarray  # in steps
 
 
-def ttc_violations(
-    contacts: Contacts,
-    offsets,
-    first_step: int,
-    last_step: int,
-    states,
-    pts,
-    areas,
-    tracks: Tracks,
-    config: ScorerConfig,
-) -> TTCEvents:
-    """Counted TTC violations for steps first_step..last_step with the given projection offsets."""
-    n = states.shape[0]
+@dataclass
+class TTCCandidates:
+    """Every projected contact of a moving ego (at any offset of the contacts) and whether it is a TTC
+    violation by NAVSIM's ahead / risky-area rule: what every `ttc_violations` call filters."""
+
+    traj: np.ndarray  # (E,)
+    step: np.ndarray
+    track: np.ndarray
+    offset: np.ndarray  # in steps
+    violation: np.ndarray  # (E,) bool
+
+
+def ttc_candidates(
+    contacts: Contacts, states, pts, areas, tracks: Tracks, config: ScorerConfig
+) -> TTCCandidates:
     rows, cols = [], []
-    for o in offsets:
-        idx = np.flatnonzero(contacts.hit[:, contacts.offsets.index(o)])
+    for o, offset in enumerate(contacts.offsets):
+        idx = np.flatnonzero(contacts.hit[:, o])
         rows.append(idx)
-        cols.append(np.full(len(idx), o))
+        cols.append(np.full(len(idx), offset))
     idx, offset = np.concatenate(rows), np.concatenate(cols)
     tr, st, tk = contacts.traj[idx], contacts.step[idx], contacts.track[idx]
-    keep = (st >= first_step) & (st <= last_step)
-    speed = np.hypot(states[tr, st, VX], states[tr, st, VY])
-    keep &= speed >= config.ttc_stopped_speed_threshold
-    tr, st, tk, offset = tr[keep], st[keep], tk[keep], offset[keep]
+    moving = np.hypot(states[tr, st, VX], states[tr, st, VY]) >= config.ttc_stopped_speed_threshold
+    tr, st, tk, offset = tr[moving], st[moving], tk[moving], offset[moving]
     target = tracks.centre[st + offset, tk]
     angle = relative_angle(pts["rear"][tr, st], pts["forward"][tr, st], target)
     ahead = angle < np.deg2rad(config.ahead_angle_deg)
@@ -235,11 +235,22 @@ def ttc_violations(
     risky_area = (
         areas.multiple_lanes[tr, st] | areas.non_drivable[tr, st] | areas.rear_in_intersection[tr, st]
     )
-    violation = ahead | (risky_area & ~behind)
-    order = (st - first_step) * len(offsets) + np.searchsorted(np.asarray(offsets), offset)
-    first_harmless = _first_event(
-        n, tracks.stopped.shape[0], tr[~violation], tk[~violation], order[~violation]
+    return TTCCandidates(tr, st, tk, offset, ahead | (risky_area & ~behind))
+
+
+def ttc_violations(
+    candidates: TTCCandidates, offsets, first_step: int, last_step: int, n: int, k: int
+) -> TTCEvents:
+    """Counted TTC violations for steps first_step..last_step with the given projection offsets, over n
+    trajectories and k tracks: per (trajectory, track) the violations before its first harmless event, in
+    the order NAVSIM visits them (steps, then offsets)."""
+    keep = (
+        (candidates.step >= first_step) & (candidates.step <= last_step) & np.isin(candidates.offset, offsets)
     )
+    tr, st, tk = candidates.traj[keep], candidates.step[keep], candidates.track[keep]
+    offset, violation = candidates.offset[keep], candidates.violation[keep]
+    order = (st - first_step) * len(offsets) + np.searchsorted(np.asarray(offsets), offset)
+    first_harmless = _first_event(n, k, tr[~violation], tk[~violation], order[~violation])
     counted = violation & (order < first_harmless[tr, tk])
     return TTCEvents(tr[counted], st[counted], offset[counted])
 

@@ -70,8 +70,8 @@ def separated_axes_overlap(dx, dy, cos1, sin1, a1, b1, cos2, sin2, a2, b2) -> np
 
 def relative_angle(position: np.ndarray, forward: np.ndarray, target: np.ndarray) -> np.ndarray:
     """Angle [rad] between a heading vector and the vector position -> target (NaN where they coincide)."""
-    vector = target - position
-    norm = np.linalg.norm(vector, axis=-1)
+    vx, vy = target[..., 0] - position[..., 0], target[..., 1] - position[..., 1]  # components: no slow
+    norm = np.sqrt(vx * vx + vy * vy)  # reductions over an axis of length 2
     with np.errstate(invalid="ignore", divide="ignore"):
-        cosine = (vector * forward).sum(-1) / norm
+        cosine = (vx * forward[..., 0] + vy * forward[..., 1]) / norm
     return np.arccos(np.clip(cosine, -1.0, 1.0))

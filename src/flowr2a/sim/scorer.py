@@ -17,7 +17,13 @@ import numpy as np
 
 from flowr2a.sim import aggregate
 from flowr2a.sim.centerline import Centerline
-from flowr2a.sim.collisions import Tracks, find_contacts, no_at_fault_collisions, ttc_violations
+from flowr2a.sim.collisions import (
+    Tracks,
+    find_contacts,
+    no_at_fault_collisions,
+    ttc_candidates,
+    ttc_violations,
+)
 from flowr2a.sim.comfort import comfort_checks, extended_comfort, history_comfort
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.geometry import ego_points
@@ -92,8 +98,9 @@ def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, cont
     offsets = sorted(set(config.ttc_offsets) | set(config.ttc_time_offsets))
     contacts = find_contacts(states, pts["centre"], pts["forward"], tracks, offsets, config)
     nc, collision_step = no_at_fault_collisions(contacts, states, pts, areas, tracks, config)
-    last = t_count - 1
-    ttc_pass = ttc_violations(contacts, config.ttc_offsets, 0, last, states, pts, areas, tracks, config)
+    last, k = t_count - 1, len(tracks.stopped)
+    candidates = ttc_candidates(contacts, states, pts, areas, tracks, config)  # shared by both TTC rules
+    ttc_pass = ttc_violations(candidates, config.ttc_offsets, 0, last, n, k)
     v2_limit = last - max(config.ttc_offsets)
     in_v2 = ttc_pass.step <= v2_limit
     nc_v1, ttc_v1_pass = nc, ttc_pass
@@ -101,9 +108,8 @@ def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, cont
         tracks_v1 = context.tracks_v1
         contacts_v1 = find_contacts(states, pts["centre"], pts["forward"], tracks_v1, offsets, config)
         nc_v1, _ = no_at_fault_collisions(contacts_v1, states, pts, areas, tracks_v1, config)
-        ttc_v1_pass = ttc_violations(
-            contacts_v1, config.ttc_offsets, 0, last, states, pts, areas, tracks_v1, config
-        )
+        candidates_v1 = ttc_candidates(contacts_v1, states, pts, areas, tracks_v1, config)
+        ttc_v1_pass = ttc_violations(candidates_v1, config.ttc_offsets, 0, last, n, k)
     ttc_v1 = np.ones(n)
     ttc_v1[ttc_v1_pass.traj] = 0.0
     ttc = np.ones(n)
@@ -111,7 +117,7 @@ def evaluate_states(scene: Scene, states: np.ndarray, config: ScorerConfig, cont
     first_ttc = np.full(n, np.iinfo(np.int64).max)
     np.minimum.at(first_ttc, ttc_pass.traj[in_v2], ttc_pass.step[in_v2])
 
-    time_pass = ttc_violations(contacts, config.ttc_time_offsets, 1, last, states, pts, areas, tracks, config)
+    time_pass = ttc_violations(candidates, config.ttc_time_offsets, 1, last, n, k)
     dt = config.tracker.dt
     ttc_time = np.full((n, t_count - 1), config.ttc_time_horizon)
     np.minimum.at(ttc_time, (time_pass.traj, time_pass.step - 1), time_pass.offset * dt)
@@ -205,14 +211,20 @@ def score_sets(
     normalised over that set, ep_safe's maximum within it), all simulated and checked in one batch."""
     config = config or ScorerConfig()
     sets = [validate_poses(t) for t in sets]
-    previous_states = [_checked_previous(p, len(t)) for p, t in zip(previous_states or [None] * len(sets), sets)]
+    previous_states = [
+        _checked_previous(p, len(t)) for p, t in zip(previous_states or [None] * len(sets), sets)
+    ]
     context = scene_context(scene, config)
     # One batch: the reference plan (EP's normaliser), the human's 8 logged poses (the human filter; NAVSIM
     # uses get_future_trajectory(8)) and the sets. Every per-trajectory quantity is independent of the batch,
     # so simulating them together gives each one's own states and sub-scores.
     extra = [scene.human_poses[None]] if config.human_filter else []
     plans = np.concatenate(
-        [scene.reference_trajectory[None], *[_as_40_knots(p) for p in extra], *[_as_40_knots(t) for t in sets]]
+        [
+            scene.reference_trajectory[None],
+            *[_as_40_knots(p) for p in extra],
+            *[_as_40_knots(t) for t in sets],
+        ]
     )
     states_all = simulate(scene.ego_state, plans, config)
     m_all = evaluate_states(scene, states_all, config, context)
@@ -220,7 +232,9 @@ def score_sets(
     human = _human_alone({k: v[1:2] for k, v in m_all.items()}, config) if config.human_filter else None
     bounds = np.cumsum([1 + len(extra), *(len(t) for t in sets)])
     return [
-        _set_result(scene, {k: v[a:b] for k, v in m_all.items()}, states_all[a:b], ref, human, previous, config)
+        _set_result(
+            scene, {k: v[a:b] for k, v in m_all.items()}, states_all[a:b], ref, human, previous, config
+        )
         for a, b, previous in zip(bounds[:-1], bounds[1:], previous_states)
     ]
 
@@ -236,7 +250,9 @@ def _checked_previous(previous_states: np.ndarray | None, count: int) -> np.ndar
     return previous_states
 
 
-def _set_result(scene, m: dict, states, ref: dict, human: dict | None, previous_states, config) -> ScoreResult:
+def _set_result(
+    scene, m: dict, states, ref: dict, human: dict | None, previous_states, config
+) -> ScoreResult:
     """One set's scores from its per-trajectory quantities: comfort over the history, EP against the
     reference plan (pairwise, or over the set), the aggregates and the human filter."""
     m["hc"] = history_comfort(states, scene.ego_history, config).astype(float)
