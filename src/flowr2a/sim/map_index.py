@@ -124,18 +124,11 @@ class MapIndex:
         start, stop = self.edge_start[row], self.edge_start[row + 1]
         owner, edge = _ragged_ranges(start, stop - start)  # (pairs,) point, listed edge
         crosses = _segments_cross(centre[owner], points[owner], self.edge_a[edge], self.edge_b[edge])
-        # Parity of crossings per (point, polygon).
-        key = owner[crosses] * len(self.polygons) + self.edge_polygon[edge[crosses]]
-        key, count = np.unique(key, return_counts=True)
-        point_idx, polygon_idx = np.divmod(key[count % 2 == 1], len(self.polygons))
+        # Parity of crossings per (point, polygon): each crossing toggles its polygon's bit.
+        point_idx, polygon_idx = owner[crosses], self.edge_polygon[edge[crosses]]
         flips = np.zeros((len(points), self.words), dtype=np.uint64)
-        for word in range(self.words):
-            sel = polygon_idx // 64 == word
-            np.bitwise_or.at(
-                flips[:, word],
-                point_idx[sel],
-                np.left_shift(np.uint64(1), (polygon_idx[sel] % 64).astype(np.uint64)),
-            )
+        bits = np.left_shift(np.uint64(1), (polygon_idx % 64).astype(np.uint64))
+        np.bitwise_xor.at(flips, (point_idx, polygon_idx // 64), bits)
         return flips
 
     def _exact(self, points: np.ndarray) -> np.ndarray:
