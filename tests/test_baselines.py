@@ -7,51 +7,40 @@ from __future__ import annotations
 
 import math
 import sys
-from pathlib import Path
 
 import lightning as L
 import numpy as np
 import pytest
 import torch
 import torch.nn.functional as F
+from conftest import ROOT, TINY_RUN, composed
 
-ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-sys.path.insert(0, str(ROOT / "tests"))
-from test_train import TINY, composed  # noqa: E402
-
-import train  # noqa: E402
-from flowr2a.evaluation.evaluate import evaluate_planner  # noqa: E402
-from flowr2a.evaluation.latency import COMPONENTS, latency_breakdown  # noqa: E402
-from flowr2a.models.diffusiondrive import (  # noqa: E402
+import train
+from flowr2a.evaluation.evaluate import evaluate_planner
+from flowr2a.evaluation.latency import COMPONENTS, latency_breakdown
+from flowr2a.models.diffusiondrive import (
     DiffusionDriveConfig,
     kmeans_anchors,
     positive_modes,
     trajectory_losses,
 )
-from flowr2a.models.hydra_mdp import aggregate_scores, imitation_target  # noqa: E402
-from flowr2a.models.ipad import IPadConfig, refinement_loss, winner_takes_all_l1  # noqa: E402
-from flowr2a.reports.results import parameter_count  # noqa: E402
-from flowr2a.sim.scorer import score  # noqa: E402
-from flowr2a.training.online_labels import label_online  # noqa: E402
-from flowr2a.training.planners import PLANNER_CLASSES, check_overrides, planner_module  # noqa: E402
+from flowr2a.models.hydra_mdp import aggregate_scores, imitation_target
+from flowr2a.models.ipad import IPadConfig, refinement_loss, winner_takes_all_l1
+from flowr2a.reports.results import parameter_count
+from flowr2a.sim.scorer import score
+from flowr2a.training.online_labels import label_online
+from flowr2a.training.planners import PLANNER_CLASSES, check_overrides, planner_module
 
 BASELINES = ("transfuser", "hydra_mdp", "diffusiondrive", "ipad")
 # 6 training logs: 24 scenes, enough human trajectories for DiffusionDrive's 20 anchors
-BASELINE_TINY = [*TINY, "data.train.num_logs=6", "stages.stage2_epochs=0", "label_workers=1"]
-
-
-@pytest.fixture(scope="module", autouse=True)
-def one_thread():
-    """One torch thread: the machines that run the tests share their cores (and these models are small)."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+BASELINE_TINY = [*TINY_RUN, "data.train.num_logs=6", "stages.stage2_epochs=0"]
 
 
 @pytest.fixture(scope="module")
 def store(tmp_path_factory):
+    """The tiny job with 6 training logs (a store of its own: the shared one has 12 training scenes, too few
+    for 20 anchors), labeled once here, and its data module set up for a fit."""
     root = tmp_path_factory.mktemp("baselines")
     overrides = [f"data.root={root / 'data'}", *BASELINE_TINY]
     job, data, sampling, evaluation = train.build_data(composed(*overrides))

@@ -12,8 +12,7 @@ import lightning as L
 import pandas as pd
 import pytest
 import torch
-from conftest import ROOT, TINY_RUN, run_script
-from hydra import compose, initialize_config_dir
+from conftest import ROOT, TINY_RUN, composed, run_script
 
 from flowr2a.tracking.run_store import RunStore
 
@@ -31,6 +30,7 @@ def train_args(root: Path, data: Path, *extra: str) -> list[str]:
 
 @pytest.fixture(scope="module")
 def grid(tiny_data, tmp_path_factory):
+    """A run store holding the two cells of GRID (two trainings), and the data root."""
     root = tmp_path_factory.mktemp("runs")
     result = run_script("train.py", *train_args(root, tiny_data, *GRID))
     assert result.returncode == 0, result.stderr[-3000:]
@@ -105,8 +105,7 @@ class StopAfterFirstEpoch(L.Callback):
 def test_a_cut_off_training_resumes_from_its_last_checkpoint(tiny_data, tmp_path):
     overrides = [*TINY_RUN, f"data.root={tiny_data}", f"tracking.root={tmp_path}", "stages.stage1_epochs=2",
                  "stages.stage2_epochs=0", "evaluation.latency_scenes=0"]  # fmt: skip
-    with initialize_config_dir(str(ROOT / "conf"), version_base=None):
-        cfg = compose("config", overrides=overrides)
+    cfg = composed(*overrides)
     with pytest.raises(RuntimeError, match="simulated crash"):
         train.run_tracked(cfg, tmp_path / "first", overrides, [StopAfterFirstEpoch()])
     first = json.loads((tmp_path / "first" / "run.json").read_text())

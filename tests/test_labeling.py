@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -14,6 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import TINY_DATA, run_script
 
 from flowr2a.data.config import DataConfig, SamplerConfig, ShardSpec, SplitConfig
 from flowr2a.data.dataset import DenseRewardDataset
@@ -30,20 +32,31 @@ from flowr2a.world.config import WorldConfig
 from flowr2a.world.generator import generate_log
 
 ROOT = Path(__file__).resolve().parents[1]
-TINY_VOCAB = {"size": 256, "source_logs": 2, "holdout_logs": 1}
+TINY_VOCAB = {"size": 256, "source_logs": 2, "holdout_logs": 1}  # conftest.TINY_DATA's vocabulary
 TINY_VOCAB_OVERRIDES = [f"vocab.{k}={v}" for k, v in TINY_VOCAB.items()]
 
 
 def tiny_job(root: Path, train_logs: int = 3) -> tuple[LabelJob, VocabConfig]:
+    """The label job of conftest.TINY_DATA (with `train_logs` training logs) on the data root `root`."""
     data = DataConfig(root=str(root), train=SplitConfig(train_logs), val=SplitConfig(1), test=SplitConfig(1))
     return LabelJob(WorldConfig(), ScorerConfig(), FeatureConfig(), data), VocabConfig(**TINY_VOCAB)
 
 
+def tiny_store(root: Path) -> Path:
+    """The folder of the tiny job's store under the data root `root`."""
+    return store_path(root, store_fingerprint(*tiny_job(root)))
+
+
 @pytest.fixture(scope="module")
-def store(tmp_path_factory):
+def store(tiny_data, tmp_path_factory):
+    """The shared tiny store's vocabulary and train split (3 logs, 12 scenes), copied: these tests write
+    into their store, and its val and test splits are left for the data module to label."""
     root = tmp_path_factory.mktemp("store")
+    source = tiny_store(tiny_data)
+    shutil.copytree(
+        source, tiny_store(root), ignore=lambda folder, _: {"val", "test"} if folder == str(source) else ()
+    )
     job, vocab_cfg = tiny_job(root)
-    label_shard(job, vocab_cfg, "train", ShardSpec(0, 1))
     split, vocab = open_store_split(job, vocab_cfg, "train")
     return job, vocab_cfg, split, vocab
 
@@ -180,8 +193,6 @@ def test_more_shards_than_logs_is_refused():
 @pytest.mark.parametrize("damage", ["truncate", "flip", "delete"])
 def test_damaged_files_are_detected_by_name(store, tmp_path, damage):
     job, vocab_cfg, split, _ = store
-    import shutil
-
     root = tmp_path / "root"
     src = store_path(job.data.root, store_fingerprint(job, vocab_cfg))
     shutil.copytree(src, root / src.name)
@@ -201,8 +212,6 @@ def test_damaged_files_are_detected_by_name(store, tmp_path, damage):
 
 
 def _copy_store(job: LabelJob, vocab_cfg: VocabConfig, root: Path) -> tuple[LabelJob, Path]:
-    import shutil
-
     src = store_path(job.data.root, store_fingerprint(job, vocab_cfg))
     shutil.copytree(src, root / src.name)
     return dataclasses.replace(job, data=dataclasses.replace(job.data, root=str(root))), root / src.name
@@ -273,38 +282,32 @@ def test_unfinished_split_names_the_missing_shards_and_ensure_labeled_finishes_i
 
 
 # ------------------------------------------------------------------------------------ kill and resume
-def _label_command(root: Path, logs: int) -> list[str]:
-    return [
-        sys.executable,
-        str(ROOT / "label.py"),
-        f"data.root={root}",
-        "split=train",
-        f"data.train.num_logs={logs}",
-        "num_workers=1",
-        f"hydra.run.dir={root}/hydra",
-        *TINY_VOCAB_OVERRIDES,
-    ]
+def _label_args(root: Path) -> list[str]:
+    """label.py's arguments for the train split of the tiny job (conftest.TINY_DATA) under `root`."""
+    return [f"data.root={root}", "split=train", "num_workers=1", f"hydra.run.dir={root}/hydra", *TINY_DATA]
 
 
-def _tree(root: Path) -> dict[str, bytes]:
-    store = next(root.glob("dense_*"))
+def _tree(store: Path) -> dict[str, bytes]:
     return {str(p.relative_to(store)): p.read_bytes() for p in sorted(store.rglob("*")) if p.is_file()}
 
 
 def test_split_none_builds_only_the_vocabulary_and_manifest(tmp_path):
-    command = [c for c in _label_command(tmp_path, 4) if c != "split=train"] + ["split=none"]
-    subprocess.run(command, cwd=ROOT, check=True, capture_output=True, timeout=300)
+    args = [a for a in _label_args(tmp_path) if a != "split=train"] + ["split=none"]
+    result = run_script("label.py", *args, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
     store = next(tmp_path.glob("dense_*"))
     assert (store / "vocabulary.npy").is_file() and (store / "manifest.json").is_file()
     assert not any((store / split).exists() for split in ("train", "val", "test"))
 
 
-def test_killed_run_resumes_and_matches_an_uninterrupted_run(tmp_path):
-    logs = 4
-    killed, clean = tmp_path / "killed", tmp_path / "clean"
+def test_killed_run_resumes_and_matches_an_uninterrupted_run(tiny_data, tmp_path):
+    """The uninterrupted run: label.py of the shared tiny store (every split; its train split and the files
+    beside the splits are what this run must reproduce)."""
+    logs = 3  # conftest.TINY_DATA's training logs
+    killed = tmp_path / "killed"
     with open(tmp_path / "killed.err", "w") as errors:
         process = subprocess.Popen(
-            _label_command(killed, logs),
+            [sys.executable, str(ROOT / "label.py"), *_label_args(killed)],
             cwd=ROOT,
             start_new_session=True,  # its own process group: the kill takes any children with it
             stdout=subprocess.DEVNULL,
@@ -325,13 +328,13 @@ def test_killed_run_resumes_and_matches_an_uninterrupted_run(tmp_path):
         "the run was killed before it wrote a chunk: " + (tmp_path / "killed.err").read_text()[-2000:]
     )
     assert not list(killed.glob("dense_*/train/shard_*/shard.json")), "the run finished before the kill"
-    resumed = subprocess.run(
-        _label_command(killed, logs), cwd=ROOT, capture_output=True, text=True, timeout=300
-    )
+    resumed = run_script("label.py", *_label_args(killed), timeout=300)
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert f"resuming: {len(chunks)} of {logs} logs already labeled" in resumed.stdout
-    subprocess.run(_label_command(clean, logs), cwd=ROOT, check=True, capture_output=True, timeout=300)
-    killed_tree, clean_tree = _tree(killed), _tree(clean)
+    killed_tree = _tree(tiny_store(killed))
+    clean_tree = {
+        k: v for k, v in _tree(tiny_store(tiny_data)).items() if not k.startswith(("val/", "test/"))
+    }
     assert sorted(killed_tree) == sorted(clean_tree)
     differing = [name for name in clean_tree if killed_tree[name] != clean_tree[name]]
     assert not differing, differing
@@ -361,26 +364,16 @@ def test_statistics_agree_with_the_decoded_labels(store):
 def test_data_stats_writes_its_report(store, tmp_path):
     job, _, _, _ = store
     out = tmp_path / "report"
-    command = [
-        sys.executable,
-        str(ROOT / "data_stats.py"),
-        f"data.root={job.data.root}",
-        "data.train.num_logs=3",
-        "data.val.num_logs=1",
-        "data.test.num_logs=1",
-        f"out_dir={out}",
-        "example_scenes=1",
-        f"hydra.run.dir={tmp_path}/hydra",
-        *TINY_VOCAB_OVERRIDES,
-    ]
-    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    args = [f"data.root={job.data.root}", *TINY_DATA, f"out_dir={out}", "example_scenes=1",
+            f"hydra.run.dir={tmp_path}/hydra"]  # fmt: skip
+    result = run_script("data_stats.py", *args, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]
     assert {"README.md", "summary.json", "distributions.png", "sampler_alpha.png"} <= {
         p.name for p in out.iterdir()
     }
     summary = json.loads((out / "summary.json").read_text())
     assert summary["all"]["scenes"] == 12
-    refused = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=300)
+    refused = run_script("data_stats.py", *args, timeout=300)
     assert refused.returncode != 0 and "already holds results" in refused.stderr
 
 
@@ -419,7 +412,9 @@ def test_datamodule_labels_missing_splits_and_serves_batches(store):
     from flowr2a.training.datamodule import DenseRewardDataModule
 
     job, vocab_cfg, split, _ = store
-    module = DenseRewardDataModule(job, vocab_cfg, SamplerConfig(decoder_draws=4, selector_draws=4), batch_size=5)
+    module = DenseRewardDataModule(
+        job, vocab_cfg, SamplerConfig(decoder_draws=4, selector_draws=4), batch_size=5
+    )
     module.prepare_data()  # train is labeled; val and test (1 log each) are labeled now
     module.setup("fit")
     assert [len(module.datasets[s]) for s in ("train", "val", "test")] == [len(split), 4, 4]

@@ -17,7 +17,7 @@ from pathlib import Path
 import optuna
 import pytest
 import yaml
-from conftest import ROOT, TINY_RUN, run_script
+from conftest import ROOT, TINY_RUN, copy_run_store, run_script
 from hydra import compose, initialize_config_dir
 from optuna.trial import TrialState
 
@@ -31,13 +31,12 @@ EVAL_ONLY = [*TINY_RUN, "evaluation.latency_scenes=0"]
 
 
 @pytest.fixture(scope="module")
-def trained(tiny_data, tmp_path_factory):
-    """A run store holding one tiny trained model, and a folder for search definitions."""
-    root = tmp_path_factory.mktemp("search_runs")
-    result = run_script("train.py", f"tracking.root={root}", f"data.root={tiny_data}", *EVAL_ONLY)
-    assert result.returncode == 0, result.stderr[-3000:]
+def trained(tiny_run, tmp_path_factory):
+    """A run store holding one tiny trained model (a copy of the shared tiny run's: the trials add runs to
+    it), the data root, and a folder for search definitions."""
+    root = copy_run_store(tiny_run.runs, tmp_path_factory.mktemp("search") / "runs")
     sweeps = tmp_path_factory.mktemp("sweeps")
-    return root, tiny_data, sweeps
+    return root, tiny_run.data, sweeps
 
 
 def write_search(trained, name: str, **fields) -> Path:

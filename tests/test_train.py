@@ -5,26 +5,14 @@ from __future__ import annotations
 
 import json
 import math
-import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 import torch
-from conftest import TINY_RUN
-from hydra import compose, initialize_config_dir
+from conftest import ROOT, TINY_RUN, composed, run_script
 
-ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
-import train  # noqa: E402  (the entry point lives at the repository root)
-
-# The shared tiny job (conftest.py) with the default latency scenes and scoring pool.
-TINY = [o for o in TINY_RUN if not o.startswith(("evaluation.latency_scenes", "label_workers"))]
-
-
-def composed(*overrides: str):
-    with initialize_config_dir(str(ROOT / "conf"), version_base=None):
-        return compose("config", overrides=list(overrides))
+sys.path.insert(0, str(ROOT))  # the entry point lives at the repository root
+import train
 
 
 @pytest.mark.parametrize(
@@ -55,27 +43,8 @@ def test_unknown_reward_variant_names_the_choices():
         composed("reward=per_step")
 
 
-@pytest.fixture(scope="module")
-def trained(tmp_path_factory):
-    """One tiny train + evaluate run (3 training logs, 1 epoch, 4 proposals)."""
-    root = tmp_path_factory.mktemp("train")
-    run_dir = root / "run"
-    command = [
-        sys.executable,
-        str(ROOT / "train.py"),
-        f"data.root={root / 'data'}",
-        f"tracking.root={root / 'runs'}",
-        f"hydra.run.dir={run_dir}",
-        *TINY,
-    ]
-    result = subprocess.run(command, cwd=ROOT, capture_output=True, text=True, timeout=600)
-    assert result.returncode == 0, result.stderr[-3000:]
-    return root, run_dir
-
-
-def test_tiny_end_to_end_run_writes_finite_metrics(trained):
-    _, run_dir = trained
-    record = json.loads((run_dir / "run.json").read_text())
+def test_tiny_end_to_end_run_writes_finite_metrics(tiny_run):
+    record = json.loads((tiny_run.run_dir / "run.json").read_text())
     assert record["status"] == "done" and record["training"]["status"] == "trained"
     metrics = record["metrics"]
     assert metrics["scenes"] == 4
@@ -87,17 +56,16 @@ def test_tiny_end_to_end_run_writes_finite_metrics(trained):
     assert record["config"]["sigma"] == 0.05
 
 
-def test_resume_continues_from_the_checkpoint_into_stage_2(trained):
+def test_resume_continues_from_the_checkpoint_into_stage_2(tiny_run, tmp_path):
     """The tiny run did stage 1 (epoch 0) and stage 2 (epoch 1); resuming with one more stage-2 epoch
     continues the same run, and stage 2 changes the selector only."""
-    root, run_dir = trained
-    checkpoint = run_dir / "checkpoints" / "last.ckpt"
+    checkpoint = tiny_run.checkpoint
     before = torch.load(checkpoint, weights_only=False)
-    second = root / "second"
-    command = [sys.executable, str(ROOT / "train.py"), f"data.root={root / 'data'}", *TINY, f"hydra.run.dir={second}",
-               f"tracking.root={root / 'runs'}",
-               f"resume={checkpoint}", "stages.stage2_epochs=2", "sampling.num_proposals=1"]  # fmt: skip
-    subprocess.run(command, cwd=ROOT, check=True, capture_output=True, timeout=600)
+    second = tmp_path / "second"
+    result = run_script("train.py", f"data.root={tiny_run.data}", *TINY_RUN, f"hydra.run.dir={second}",
+                        f"tracking.root={tmp_path / 'runs'}",
+                        f"resume={checkpoint}", "stages.stage2_epochs=2", "sampling.num_proposals=1")  # fmt: skip
+    assert result.returncode == 0, result.stderr[-3000:]
     after = torch.load(second / "checkpoints" / "last.ckpt", weights_only=False)
     # 12 training scenes in batches of 4: a stage-1 epoch is 3 steps, a stage-2 epoch (6 scenes) 2 steps.
     assert before["global_step"] == 3 + 2
@@ -111,16 +79,16 @@ def test_resume_continues_from_the_checkpoint_into_stage_2(trained):
     assert changed == {"selector"}
 
 
-def test_stage2_labels_proposals_online(trained):
+def test_stage2_labels_proposals_online(tiny_data):
     """Stage 2's loss reads labels made by our scorer for the decoder's proposals and the vocabulary draws."""
     from flowr2a.sim.scene_pool import ScenePool
     from flowr2a.sim.scorer import score
     from flowr2a.training.online_labels import label_online
 
-    root, _ = trained
-    job, data, _, _ = train.build_data(composed(f"data.root={root / 'data'}", *TINY))
+    job, data, _, _ = train.build_data(composed(f"data.root={tiny_data}", *TINY_RUN))
     data.setup("fit")
-    trajectories = torch.as_tensor(data.datasets["train"].vocab_poses[None, :5]).repeat(2, 1, 1, 1)  # (2, 5, 8, 3)
+    # (2, 5, 8, 3): the first five vocabulary entries, in both scenes
+    trajectories = torch.as_tensor(data.datasets["train"].vocab_poses[None, :5]).repeat(2, 1, 1, 1)
     pool = ScenePool(2)  # the pool's labels are the in-process ones
     labels = label_online(data.scenes("train", [2, 3]), trajectories, data.scorer, pool)
     pool.close()
@@ -131,35 +99,28 @@ def test_stage2_labels_proposals_online(trained):
     assert labels["ego_area"][0].bool().tolist() == expected.ego_area.tolist()
 
 
-def test_evaluate_reuses_the_checkpoint_with_other_inference_knobs(trained):
-    root, run_dir = trained
-    checkpoint = run_dir / "checkpoints" / "last.ckpt"
-    base = [
-        sys.executable,
-        str(ROOT / "evaluate.py"),
-        f"data.root={root / 'data'}",
-        *TINY,
-        f"checkpoint={checkpoint}",
-    ]
-    out = root / "eval"
-    subprocess.run([*base, "sampling.num_proposals=2", "sampling.cfg_scale=1", f"hydra.run.dir={out}"],
-                   cwd=ROOT, check=True, capture_output=True, timeout=600)  # fmt: skip
+def test_evaluate_reuses_the_checkpoint_with_other_inference_knobs(tiny_run, tmp_path):
+    base = [f"data.root={tiny_run.data}", *TINY_RUN, f"checkpoint={tiny_run.checkpoint}"]
+    out = tmp_path / "eval"
+    result = run_script(
+        "evaluate.py", *base, "sampling.num_proposals=2", "sampling.cfg_scale=1", f"hydra.run.dir={out}"
+    )
+    assert result.returncode == 0, result.stderr[-3000:]
     metrics = json.loads((out / "metrics.json").read_text())["metrics"]
     assert math.isfinite(metrics["selected@all/pdms"])
-    wrong = subprocess.run([*base, "reward=score_only", f"hydra.run.dir={root / 'wrong'}"],
-                           cwd=ROOT, capture_output=True, text=True, timeout=600)  # fmt: skip
+    wrong = run_script("evaluate.py", *base, "reward=score_only", f"hydra.run.dir={tmp_path / 'wrong'}")
     assert wrong.returncode != 0 and "was trained with reward=" in wrong.stderr
-    other_vocab = subprocess.run([*base, "vocab.size=300", f"hydra.run.dir={root / 'wrong_vocab'}"],
-                                 cwd=ROOT, capture_output=True, text=True, timeout=600)  # fmt: skip
+    other_vocab = run_script(
+        "evaluate.py", *base, "vocab.size=300", f"hydra.run.dir={tmp_path / 'wrong_vocab'}"
+    )
     assert other_vocab.returncode != 0 and "was trained with vocab=" in other_vocab.stderr
-    assert not (root / "wrong_vocab" / "metrics.json").exists()
+    assert not (tmp_path / "wrong_vocab" / "metrics.json").exists()
 
 
-def test_reward_noise_only_in_training(trained, monkeypatch):
+def test_reward_noise_only_in_training(tiny_data, monkeypatch):
     from flowr2a.data.pipeline import open_store_split
 
-    root, _ = trained
-    cfg = composed(f"data.root={root / 'data'}", *TINY)
+    cfg = composed(f"data.root={tiny_data}", *TINY_RUN)
     job, module, data, _, _ = train.build(cfg)
     split, vocab = open_store_split(job, data.vocab_cfg, "train")
     from flowr2a.data.dataset import DenseRewardDataset
@@ -178,14 +139,13 @@ def test_reward_noise_only_in_training(trained, monkeypatch):
     assert seen == [0.05, 0.0]
 
 
-def test_whole_model_overfits_a_tiny_batch(trained):
+def test_whole_model_overfits_a_tiny_batch(tiny_data):
     """Two scenes, no reward noise or condition dropout: 150 Adam steps cut the stage-1 loss (and the flow
     loss alone) by more than an order of magnitude."""
-    root, _ = trained
     torch.manual_seed(0)
     deterministic = ["sigma=0", "model.reward_encoder.keep_all=1.0", "model.reward_encoder.drop_all=0.0",
                      "model.reward_encoder.drop_each=0.0", "model.decoder.agent_dropout=0.0"]  # fmt: skip
-    _, module, data, _, _ = train.build(composed(f"data.root={root / 'data'}", *TINY, *deterministic))
+    _, module, data, _, _ = train.build(composed(f"data.root={tiny_data}", *TINY_RUN, *deterministic))
     data.setup("fit")
     batch = next(iter(data.datasets["train"].loader(batch_size=2, shuffle=False)))
     optimiser = torch.optim.Adam(module.parameters(), lr=1e-3)

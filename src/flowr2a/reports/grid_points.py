@@ -7,6 +7,7 @@ any other knob changed never slips into the cell.
 
 from __future__ import annotations
 
+import functools
 import itertools
 from dataclasses import dataclass
 from pathlib import Path
@@ -51,7 +52,14 @@ def sweep_params(grid: str) -> dict[str, list[str]]:
 
 def grid_points(grid: str, base: list[str] = ()) -> list[Point]:
     """Every point of `grid` (every seed), composed as `python train.py -m grid=<grid> <base>` would."""
-    return [point for point, _ in grid_configs(grid, base)]
+    return list(_points(grid, tuple(base)))
+
+
+@functools.cache
+def _points(grid: str, base: tuple[str, ...]) -> tuple[Point, ...]:
+    """Composed once per process (a Hydra composition takes ~0.3 s; the config tree does not change
+    while a report or a study runs)."""
+    return tuple(point for point, _ in grid_configs(grid, list(base)))
 
 
 def grid_configs(grid: str, base: list[str] = ()):
