@@ -15,7 +15,7 @@ import hydra
 from omegaconf import DictConfig
 
 from flowr2a.data.config import SPLITS, ShardSpec
-from flowr2a.data.pipeline import available_cores, job_from_config, label_shard, prepare_store
+from flowr2a.data.pipeline import LabelPool, available_cores, job_from_config, label_shard, prepare_store
 
 
 def parse_request(cfg: DictConfig) -> tuple[list[str], ShardSpec, int]:
@@ -34,8 +34,11 @@ def main(cfg: DictConfig) -> None:
     splits, shard, workers = parse_request(cfg)
     for split in splits:  # check every split's shard range before the first one starts
         shard.logs(job.data.split(split).num_logs)
-    for split in splits:
-        path = label_shard(job, vocab, split, shard, workers)  # builds the vocabulary and manifest first
+    with LabelPool(workers) as pool:  # one set of worker processes for every split
+        for split in splits:
+            path = label_shard(
+                job, vocab, split, shard, pool=pool
+            )  # builds the vocabulary and manifest first
     if not splits:  # split=none: the vocabulary and manifest only
         path = prepare_store(job, vocab)[0]
     print(f"store: {path}")

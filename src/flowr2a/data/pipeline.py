@@ -5,6 +5,7 @@ within a process `num_workers` processes label logs side by side."""
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import multiprocessing
 import os
@@ -128,10 +129,68 @@ def prepare_store(job: LabelJob, vocab_cfg: VocabConfig) -> tuple[Path, np.ndarr
     return path, vocab, fp
 
 
+class LabelPool:
+    """Worker processes that label logs side by side, started on first use and shared by every shard and
+    split of one command (starting a spawned worker costs its imports, seconds each). The job and the
+    vocabulary travel to each worker once, not with every log."""
+
+    def __init__(self, num_workers: int):
+        self.num_workers = num_workers
+        self._executor: ProcessPoolExecutor | None = None
+        self._job = None
+
+    def map_logs(self, job: LabelJob, vocab: np.ndarray, split: str, logs, writer: ShardWriter):
+        """Yield once per log labeled and written, in-process for one worker or one log."""
+        if self.num_workers <= 1 or len(logs) <= 1:
+            for log in logs:
+                writer.write_chunk(log, label_log(split, log, vocab, job))
+                yield log
+            return
+        if self._executor is None or self._job != (job, vocab.tobytes()):
+            self.close()
+            context = multiprocessing.get_context("spawn")  # no fork of a parent holding torch / BLAS threads
+            self._executor = ProcessPoolExecutor(
+                self.num_workers, mp_context=context, initializer=_start_worker, initargs=(job, vocab)
+            )
+            self._job = (job, vocab.tobytes())
+        futures = [self._executor.submit(_label_and_write, split, log, writer) for log in logs]
+        for future in futures:
+            yield future.result()
+
+    def close(self) -> None:
+        if self._executor is not None:
+            self._executor.shutdown()
+            self._executor = None
+
+    def __enter__(self) -> LabelPool:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+_WORKER: dict = {}  # a labeling worker's job and vocabulary (set once by its initializer)
+
+
+def _start_worker(job: LabelJob, vocab: np.ndarray) -> None:
+    _WORKER.update(job=job, vocab=vocab)
+
+
+def _label_and_write(split: str, log: int, writer: ShardWriter) -> int:
+    writer.write_chunk(log, label_log(split, log, _WORKER["vocab"], _WORKER["job"]))
+    return log
+
+
 def label_shard(
-    job: LabelJob, vocab_cfg: VocabConfig, split: str, shard: ShardSpec, num_workers: int = 1
+    job: LabelJob,
+    vocab_cfg: VocabConfig,
+    split: str,
+    shard: ShardSpec,
+    num_workers: int = 1,
+    pool: LabelPool | None = None,
 ) -> Path:
-    """Label (or finish labeling) shard `shard` of `split`; returns the store path. Idempotent."""
+    """Label (or finish labeling) shard `shard` of `split`; returns the store path. Idempotent. `pool`
+    shares worker processes between calls (else `num_workers` of them live for this call)."""
     num_logs = job.data.split(split).num_logs
     logs = shard.logs(num_logs)  # validates n against the split before any work
     path, vocab, fp = prepare_store(job, vocab_cfg)
@@ -148,10 +207,13 @@ def label_shard(
         )
     frames = job.world.log.frames_per_log
     desc = f"label {split} {shard.index}/{shard.count}"
-    with tqdm(
-        total=len(logs) * frames, initial=(len(logs) - len(pending)) * frames, desc=desc, unit="scene"
-    ) as bar:
-        for _ in _label_logs(job, vocab, split, pending, writer, num_workers):
+    with (
+        LabelPool(num_workers) if pool is None else contextlib.nullcontext(pool) as workers,
+        tqdm(
+            total=len(logs) * frames, initial=(len(logs) - len(pending)) * frames, desc=desc, unit="scene"
+        ) as bar,
+    ):
+        for _ in workers.map_logs(job, vocab, split, pending, writer):
             bar.update(frames)
     writer.finish(field_specs(job, len(vocab)), fp)
     return path
@@ -161,31 +223,13 @@ def ensure_labeled(job: LabelJob, vocab_cfg: VocabConfig, splits, num_workers: i
     """Label whatever is missing of `splits` in this process (every shard of the split's recorded sharding,
     or one shard for a new split) — what a first training run calls before it loads data."""
     path = store_path(job.data.root, store_fingerprint(job, vocab_cfg))
-    for split in splits:
-        record = path / split / "sharding.json"
-        count = read_json(record, "sharding record")["num_shards"] if record.exists() else 1
-        for index in range(count):
-            label_shard(job, vocab_cfg, split, ShardSpec(index, count), num_workers)
+    with LabelPool(num_workers) as pool:
+        for split in splits:
+            record = path / split / "sharding.json"
+            count = read_json(record, "sharding record")["num_shards"] if record.exists() else 1
+            for index in range(count):
+                label_shard(job, vocab_cfg, split, ShardSpec(index, count), pool=pool)
     return path
-
-
-def _label_logs(job, vocab, split, logs, writer, num_workers):
-    """Yield once per log labeled and written, in-process or over a pool of worker processes."""
-    if num_workers <= 1 or len(logs) <= 1:
-        for log in logs:
-            writer.write_chunk(log, label_log(split, log, vocab, job))
-            yield log
-        return
-    context = multiprocessing.get_context("spawn")  # no fork of a parent holding torch / BLAS threads
-    with ProcessPoolExecutor(num_workers, mp_context=context) as pool:
-        futures = [pool.submit(_label_and_write, job, vocab, split, log, writer) for log in logs]
-        for future in futures:
-            yield future.result()
-
-
-def _label_and_write(job, vocab, split, log, writer) -> int:
-    writer.write_chunk(log, label_log(split, log, vocab, job))
-    return log
 
 
 def available_cores() -> int:
