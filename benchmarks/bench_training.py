@@ -25,7 +25,7 @@ from hydra import compose, initialize_config_dir
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-from train import build
+from flowr2a.app.build import build
 
 sys.path.insert(0, str(ROOT / "benchmarks"))
 from bench_loader import batches_per_second
