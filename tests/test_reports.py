@@ -178,3 +178,12 @@ def test_an_unknown_grid_to_report_is_refused_with_the_allowed_names(tmp_path):
     with pytest.raises(SystemExit, match=r"unknown grid\(s\) \['tabel1'\]; allowed: .*table1"):
         report.main(["--root", str(tmp_path), "--out", str(tmp_path / "out"), "--grids", "table1,tabel1"])
     assert not (tmp_path / "out").exists()  # refused before anything is written
+
+
+def test_an_override_of_a_swept_key_narrows_the_grid_as_on_the_command_line():
+    """`python train.py -m grid=table4 seed=0` runs seed 0 only: report.py and study.py read the same points."""
+    assert {p.seed for p in grid_points("table4", ["seed=0"])} == {0}
+    assert len(grid_points("table4", ["seed=0"])) == 5
+    cells = grid_points("table4", ["cell=sigma_0,sigma_002"])
+    assert {p.value("cell") for p in cells} == {"sigma_0", "sigma_002"} and len(cells) == 6
+    assert grid_points("table4", ["data.root=elsewhere"])[0].params == grid_points("table4")[0].params

@@ -50,6 +50,18 @@ def sweep_params(grid: str) -> dict[str, list[str]]:
     return swept
 
 
+def _narrowed(base: list[str]) -> dict[str, list[str]]:
+    """{key: [values]} of the overrides in `base` that set (or sweep) a single key."""
+    overrides = OverridesParser.create().parse_overrides(list(base))
+    return {
+        o.key_or_group: list(o.sweep_string_iterator())
+        if o.is_sweep_override()
+        else [o.get_value_element_as_str()]
+        for o in overrides
+        if not o.is_delete()
+    }
+
+
 def grid_points(grid: str, base: list[str] = ()) -> list[Point]:
     """Every point of `grid` (every seed), composed as `python train.py -m grid=<grid> <base>` would."""
     return list(_points(grid, tuple(base)))
@@ -66,6 +78,9 @@ def grid_configs(grid: str, base: list[str] = ()):
     """(Point, composed config) of every point of `grid`. The config is composed once per combination of the
     swept values and shared by its seeds (its `seed` is the last one's): read anything but the seed."""
     swept = sweep_params(grid)
+    narrowed = {k: v for k, v in _narrowed(base).items() if k in swept}  # as on train.py's command line,
+    swept |= narrowed  # an override of a swept key in `base` narrows it
+    base = [o for o in base if o.split("=")[0].lstrip("+~") not in narrowed]
     seeds = [int(s) for s in swept.pop("seed", ["0"])]
     keys = list(swept)
     out = []
