@@ -6,6 +6,10 @@ trajectories each; `-m slow` runs 50 scenes x 300 trajectories.
 
 from __future__ import annotations
 
+import multiprocessing
+import os
+from concurrent.futures import ProcessPoolExecutor
+
 import numpy as np
 import pytest
 
@@ -59,12 +63,18 @@ def assert_same(scene, batched, reference):
 
 
 def _check(scenes, num):
-    types = set()
-    for i, scene in enumerate(scenes):
-        trajectories = trajectory_set(scene, num, i)
-        assert_same(scene, score(scene, trajectories), score_reference(scene, trajectories))
-        types.add(scene.scene_type)
-    assert types == {"straight", "curve", "intersection_4way", "intersection_t"}
+    sets = [trajectory_set(scene, num, i) for i, scene in enumerate(scenes)]
+    # The reference scorer is the slow part: its scenes are scored on every core (independent calls).
+    with ProcessPoolExecutor(os.cpu_count(), mp_context=multiprocessing.get_context("spawn")) as pool:
+        references = list(pool.map(score_reference, scenes, sets))
+    for scene, trajectories, reference in zip(scenes, sets, references):
+        assert_same(scene, score(scene, trajectories), reference)
+    assert {scene.scene_type for scene in scenes} == {
+        "straight",
+        "curve",
+        "intersection_4way",
+        "intersection_t",
+    }
 
 
 def test_batched_equals_reference_on_generated_scenes(scenes):
