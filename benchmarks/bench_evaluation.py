@@ -50,13 +50,16 @@ def measure(args: dict) -> dict:
     from flowr2a.evaluation import evaluate as evaluation_module
 
     model, dataset, sampling, evaluation, scorer, pool = load(args)
-    out = {"scenes": len(dataset), "grid_proposals": sampling.num_proposals}
+    out = {"scenes": len(dataset), "grid_proposals": args["grid_proposals"]}
     for n in args["proposals"]:
         point = dataclasses.replace(sampling, num_proposals=n)
         start = time.perf_counter()
         metrics = evaluation_module.evaluate_planner(model, dataset, point, evaluation, scorer, 0, pool)
         out[f"N={n}"] = {"seconds": time.perf_counter() - start, "pdms": metrics["selected@all/pdms"]}
-    grid = [dataclasses.replace(sampling, cfg_scale=float(w)) for w in args["grid_scales"]]
+    grid = [
+        dataclasses.replace(sampling, cfg_scale=float(w), num_proposals=args["grid_proposals"])
+        for w in args["grid_scales"]
+    ]
     start = time.perf_counter()
     for point in grid:
         evaluation_module.evaluate_planner(model, dataset, point, evaluation, scorer, 0, pool)
@@ -79,6 +82,9 @@ def main() -> None:
     parser.add_argument("--overrides", nargs="*", default=[])
     parser.add_argument("--proposals", type=int, nargs="+", default=[1, 60])
     parser.add_argument("--grid-scales", type=float, nargs="+", default=[1.0, 3.0, 5.0, 7.0])
+    parser.add_argument(
+        "--grid-proposals", type=int, default=1, help="N of the grid's points (the cfg grid: 1)"
+    )
     parser.add_argument("--threads", type=int, default=2)
     parser.add_argument("--baseline", default=None)
     parser.add_argument("--measure", default=None, help=argparse.SUPPRESS)
@@ -94,6 +100,7 @@ def main() -> None:
         "overrides": args.overrides,
         "proposals": args.proposals,
         "grid_scales": args.grid_scales,
+        "grid_proposals": args.grid_proposals,
         "threads": args.threads,
     }
     print(f"evaluation of {args.checkpoint} with {args.threads} torch threads; {load_average()}")
