@@ -89,12 +89,12 @@ def main(argv=None) -> int:
             sys.executable,
             str(ROOT / "report.py"),
             "--root",
-            str(root),
+            args.root,
             "--out",
             args.out,
             *grids_arg,
         ]
-        subprocess.run([*command, "--", *args.overrides], cwd=ROOT, check=True)
+        subprocess.run([*command, "--", *args.overrides], check=True)  # in the caller's directory
     return 1 if failed else 0
 
 

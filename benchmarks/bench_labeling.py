@@ -38,9 +38,17 @@ def measure(args: dict) -> dict:
             start = time.perf_counter()
             subprocess.run([*common, f"split={split}"], check=True, capture_output=True, text=True)
             seconds[name] = time.perf_counter() - start
-        frames = 4  # conf/world: log.frames_per_log
+        frames = frames_per_log()
         peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         return {**seconds, "scenes": (train + val + test) * frames, "peak_mib": peak}
+
+
+def frames_per_log() -> int:
+    """Scenes per log in the tree this runs in (its conf/world), to count the scenes labeled."""
+    from hydra import compose, initialize_config_dir
+
+    with initialize_config_dir(str(Path.cwd() / "conf"), version_base=None):
+        return int(compose("label").world.log.frames_per_log)
 
 
 def main() -> None:
@@ -57,9 +65,7 @@ def main() -> None:
         return
     baseline = check_baseline(args.baseline)
     settings = {"logs": args.logs, "vocab_size": args.vocab_size}
-    print(
-        f"label.py on a fresh data root, {sum(args.logs) * 4} scenes, V = {args.vocab_size}; {load_average()}"
-    )
+    print(f"label.py on a fresh data root, {sum(args.logs)} logs, V = {args.vocab_size}; {load_average()}")
     here = Path(__file__).resolve().parents[1]
     rows = [("current", run_in(here, Path(__file__).resolve(), settings))]
     if baseline:

@@ -1,9 +1,9 @@
 """Run one measurement in this checkout and in a baseline checkout (a `git worktree` of an earlier commit),
 each in a process of its own, and print both figures with their ratio.
 
-A measurement is a function of this package's benchmarks that only uses APIs both trees have; it runs as
-`python -m <module> --measure <json args>` with the tree's `src/` first on sys.path and prints one JSON
-object. `git worktree add ../base <commit>` makes a baseline.
+A measurement is a function of this package's benchmarks that only uses APIs both trees have: this
+checkout's benchmark script runs as `python <script> --measure <json args>` in the tree's folder with the
+tree's `src/` on PYTHONPATH, and prints one JSON object. `git worktree add ../base <commit>` makes a baseline.
 """
 
 from __future__ import annotations

@@ -64,6 +64,12 @@ def test_previous_states_shape_is_checked():
         score(make_scene(), straight_plan(10.0)[None], previous_states=np.zeros((2, 41, 11)))
 
 
+def test_score_sets_needs_one_previous_state_entry_per_set():
+    plan = straight_plan(10.0)[None]
+    with pytest.raises(ValueError, match="previous_states has 1 entries for 2 sets"):
+        score_sets(make_scene(), [plan, plan], previous_states=[None])
+
+
 def test_scoring_is_deterministic_and_batch_independent():
     scene = make_scene()
     plans = np.stack([straight_plan(10.0), straight_plan(10.0, accel=-2.0), straight_plan(10.0, y=-1.0)])
@@ -74,7 +80,7 @@ def test_scoring_is_deterministic_and_batch_independent():
         np.testing.assert_array_equal(alone.states[0], together.states[i])
 
 
-def test_caches_follow_content_not_tokens():
+def test_scenes_sharing_a_token_are_scored_by_their_own_content():
     """Two scenes with one token but different human futures must not share the human-filter result."""
     scene = make_scene()
     t = np.arange(1, 41) * 0.1
@@ -88,8 +94,13 @@ def test_caches_follow_content_not_tokens():
 @pytest.mark.parametrize("scorer", SCORERS)
 def test_a_truncated_log_is_rejected(scorer):
     scene = make_scene()
-    short = dataclasses.replace(scene, object_states=scene.object_states[:45], object_valid=scene.object_valid[:45],
-                                red_lights=scene.red_lights[:45], token="short")
+    short = dataclasses.replace(
+        scene,
+        object_states=scene.object_states[:45],
+        object_valid=scene.object_valid[:45],
+        red_lights=scene.red_lights[:45],
+        token="short",
+    )
     with pytest.raises(ValueError, match="object steps; .*53"):
         scorer(short, straight_plan(10.0)[None])
 

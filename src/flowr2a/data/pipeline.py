@@ -191,6 +191,8 @@ def label_shard(
 ) -> Path:
     """Label (or finish labeling) shard `shard` of `split`; returns the store path. Idempotent. `pool`
     shares worker processes between calls (else `num_workers` of them live for this call)."""
+    if pool is not None and num_workers != 1:
+        raise ValueError(f"num_workers={num_workers} and a pool: the pool's workers label; give one of them")
     num_logs = job.data.split(split).num_logs
     logs = shard.logs(num_logs)  # validates n against the split before any work
     path, vocab, fp = prepare_store(job, vocab_cfg)

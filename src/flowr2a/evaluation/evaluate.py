@@ -83,9 +83,15 @@ def evaluate_points(
     inference knobs before it proposes (a baseline's `apply_inference_knobs`)."""
     if not points:
         raise ValueError("no evaluation points")
-    batch_size = {p.evaluation.batch_size for p in points}
-    if len(batch_size) > 1 or len({p.evaluation.split for p in points}) > 1:
-        raise ValueError("points evaluated in one pass must share evaluation.split and evaluation.batch_size")
+    batch_size, splits = {p.evaluation.batch_size for p in points}, {p.evaluation.split for p in points}
+    if len(batch_size) > 1 or len(splits) > 1:
+        raise ValueError(
+            "points evaluated in one pass must share evaluation.split and evaluation.batch_size; got splits "
+            f"{sorted(splits)} and batch sizes {sorted(batch_size)}"
+        )
+    if apply_knobs is not None and any(p.model_knobs is None for p in points):
+        # A point without knobs would run with whatever the point before it set.
+        raise ValueError("with apply_knobs every point needs its model_knobs (its `model` config node)")
     generators = [torch.Generator().manual_seed(seed) for _ in points]
     pool = pool or ScenePool(1)
     model.eval()
@@ -99,7 +105,7 @@ def evaluate_points(
         proposals, scores = [], []
         for point, generator in zip(points, generators):
             start = time.perf_counter()
-            if apply_knobs is not None and point.model_knobs is not None:
+            if apply_knobs is not None:
                 apply_knobs(point.model_knobs)
             p, s = model.propose(features, point.sampling, generator)  # (B, N, 8, 3), (B, N)
             proposals.append(p.double().cpu().numpy())
@@ -129,7 +135,7 @@ def evaluate_points(
         point.metrics = {**mean_over_scenes(point_records), **anchor_means, "scenes": float(len(anchors))}
         if point.evaluation.latency_scenes:
             start = time.perf_counter()
-            if apply_knobs is not None and point.model_knobs is not None:
+            if apply_knobs is not None:
                 apply_knobs(point.model_knobs)
             singles = list(islice(dataset.loader(1, shuffle=False), point.evaluation.latency_scenes))
             point.metrics |= median_latency_ms(model, singles, point.sampling)

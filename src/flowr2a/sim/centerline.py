@@ -5,6 +5,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.spatial import cKDTree
 
+from flowr2a.sim.ragged import ragged_ranges
+
 NEIGHBOURS = ((0, 0), (-1, 0), (1, 0), (0, -1), (0, 1), (-1, -1), (-1, 1), (1, -1), (1, 1))
 
 
@@ -24,8 +26,8 @@ class Centerline:
             raise ValueError("the route centerline contains NaN or infinite points")
         a, b = points[:-1], points[1:]
         count = np.maximum(1, np.ceil(np.linalg.norm(b - a, axis=1) / max_segment).astype(np.int64))
-        segment = np.repeat(np.arange(len(a)), count)  # (K,) the original segment of each piece
-        piece = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)  # within its segment
+        # (S,) each of the S pieces' original segment and its place within that segment
+        segment, piece = ragged_ranges(np.zeros(len(a), dtype=np.int64), count)
         fraction = (piece / count[segment])[:, None]
         self.points = np.concatenate([a[segment] + (b - a)[segment] * fraction, points[-1:]])
         self.start, self.end = self.points[:-1], self.points[1:]
@@ -82,7 +84,7 @@ class Centerline:
         within = np.zeros(len(points), dtype=bool)
         for dx, dy in NEIGHBOURS:  # the own cell first: a point found within leaves the search
             cells = (point_cell[candidates, 1] + dy) * shape[0] + point_cell[candidates, 0] + dx
-            owner, slot = _ragged(start[cells], count[cells])
+            owner, slot = ragged_ranges(start[cells], count[cells])
             dist, _ = self._to_segments(points[candidates[owner]], segment[slot][:, None])  # (pairs, 1)
             within[candidates[owner[dist[:, 0] <= threshold]]] = True
             candidates = candidates[~within[candidates]]
@@ -105,9 +107,3 @@ class Centerline:
             if not len(todo):
                 break
         return out_d, out_s
-
-
-def _ragged(first: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(owner, value) of the integer ranges first[i] .. first[i] + count[i] - 1."""
-    owner = np.repeat(np.arange(len(first)), count)
-    return owner, np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + first[owner]

@@ -23,18 +23,13 @@ from dataclasses import dataclass
 import numpy as np
 import shapely
 
+from flowr2a.sim.ragged import ragged_ranges
+
 
 def _bit(index: int, words: int) -> np.ndarray:
     mask = np.zeros(words, dtype=np.uint64)
     mask[index // 64] = np.uint64(1) << np.uint64(index % 64)
     return mask
-
-
-def _ragged_ranges(first: np.ndarray, count: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """(owner, value) pairs of the integer ranges first[i] .. first[i] + count[i] - 1 (count >= 0)."""
-    owner = np.repeat(np.arange(len(first)), count)
-    value = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count) + first[owner]
-    return owner, value
 
 
 @dataclass(frozen=True)
@@ -122,7 +117,7 @@ class MapIndex:
         nx = self.shape[0]
         centre = self.origin + (np.stack([cell_id % nx, cell_id // nx], axis=1) + 0.5) * self.cell
         start, stop = self.edge_start[row], self.edge_start[row + 1]
-        owner, edge = _ragged_ranges(start, stop - start)  # (pairs,) point, listed edge
+        owner, edge = ragged_ranges(start, stop - start)  # (pairs,) point, listed edge
         crosses = _segments_cross(centre[owner], points[owner], self.edge_a[edge], self.edge_b[edge])
         # Parity of crossings per (point, polygon): each crossing toggles its polygon's bit.
         point_idx, polygon_idx = owner[crosses], self.edge_polygon[edge[crosses]]
@@ -173,7 +168,7 @@ def _row_crossings(edges: Edges, y0: float, cell: float, ny: int):
     # Candidate rows of each edge (one row of margin for rounding), then the exact half-open rule.
     first = np.clip(np.floor((y_lo - y0) / cell - 0.5).astype(np.int64), 0, ny)
     last = np.clip(np.ceil((y_hi - y0) / cell - 0.5).astype(np.int64), -1, ny - 1)
-    edge, row = _ragged_ranges(first, np.maximum(last - first + 1, 0))
+    edge, row = ragged_ranges(first, np.maximum(last - first + 1, 0))
     y = y0 + (row + 0.5) * cell
     a, b = edges.a[edge], edges.b[edge]
     crosses = (a[:, 1] <= y) != (b[:, 1] <= y)
@@ -189,7 +184,7 @@ def _cells_touched(a: np.ndarray, b: np.ndarray, origin: np.ndarray, cell: float
     nx, ny = shape
     extent = np.maximum(np.abs(b[:, 0] - a[:, 0]), np.abs(b[:, 1] - a[:, 1]))
     pieces = np.maximum(1, np.ceil(extent / (0.9 * cell)).astype(np.int64))
-    edge_ids, k = _ragged_ranges(np.zeros(len(a), dtype=np.int64), pieces)
+    edge_ids, k = ragged_ranges(np.zeros(len(a), dtype=np.int64), pieces)
     t0 = k / pieces[edge_ids]
     t1 = (k + 1) / pieces[edge_ids]
     p0 = a[edge_ids] + t0[:, None] * (b - a)[edge_ids]

@@ -72,7 +72,7 @@ def idm_rollouts(
     corridor = cfg.ego_half_width + 0.5 * sizes[:, 1]  # (K,)
     leads = [_lead_candidates(scene, path, refreshes, cfg) for path in paths]  # per path: (U, K) s, |d|, v
     s_obj = np.stack([lead[0] for lead in leads])[path_of]  # (R, U, K)
-    ahead_in_lane = (np.stack([lead[1] for lead in leads]) < corridor)[path_of]  # (R, U, K)
+    in_corridor = (np.stack([lead[1] for lead in leads]) < corridor)[path_of]  # (R, U, K)
     along = np.stack([lead[2] for lead in leads])[path_of]  # (R, U, K)
     stops = [np.asarray(_red_light_stops(scene, path)) for path in paths]
     lead_gap, lead_speed = np.full(len(s), np.inf), np.zeros(len(s))
@@ -83,7 +83,7 @@ def idm_rollouts(
             lead_gap, lead_speed = np.full(len(s), np.inf), np.zeros(len(s))
             if forecast.shape[0]:  # the forecast does not depend on the speed: projected once for all riders
                 gaps = s_obj[:, u] - s[:, None] - cfg.ego_front - 0.5 * sizes[None, :, 0]  # (R, K)
-                gaps = np.where((s_obj[:, u] > s[:, None]) & ahead_in_lane[:, u], gaps, np.inf)
+                gaps = np.where((s_obj[:, u] > s[:, None]) & in_corridor[:, u], gaps, np.inf)
                 nearest = gaps.argmin(1)
                 rows = np.arange(len(s))
                 lead_gap = gaps[rows, nearest]

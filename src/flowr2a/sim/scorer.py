@@ -211,9 +211,12 @@ def score_sets(
     normalised over that set, ep_safe's maximum within it), all simulated and checked in one batch."""
     config = config or ScorerConfig()
     sets = [validate_poses(t) for t in sets]
-    previous_states = [
-        _checked_previous(p, len(t)) for p, t in zip(previous_states or [None] * len(sets), sets)
-    ]
+    previous_states = [None] * len(sets) if previous_states is None else list(previous_states)
+    if len(previous_states) != len(sets):
+        raise ValueError(
+            f"previous_states has {len(previous_states)} entries for {len(sets)} sets: one per set (or None)"
+        )
+    previous_states = [_checked_previous(p, len(t)) for p, t in zip(previous_states, sets)]
     context = scene_context(scene, config)
     # One batch: the reference plan (EP's normaliser), the human's 8 logged poses (the human filter; NAVSIM
     # uses get_future_trajectory(8)) and the sets. Every per-trajectory quantity is independent of the batch,

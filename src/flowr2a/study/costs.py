@@ -18,7 +18,8 @@ PROCESS_SECONDS = (
     15.0  # start of a point-evaluation process: imports, store checks, checkpoint (measured: 10-20 s)
 )
 GUESS_TRAINING_SECONDS = 400.0  # no finished run of this planner yet
-GUESS_EVALUATION_SECONDS = {1: 5.0, 16: 12.0, 1000: 20.0}  # by proposal count (upper bounds of the buckets)
+# By proposal count: upper bounds of the buckets; more proposals than the last bound take its guess.
+GUESS_EVALUATION_SECONDS = {1: 5.0, 16: 12.0, 1000: 20.0}
 
 
 def _get(cfg: dict | DictConfig, path: str, default=None):
@@ -79,7 +80,8 @@ class CostModel:
 
     def evaluation_seconds(self, cfg) -> tuple[float, str]:
         n = int(_get(cfg, "sampling.num_proposals", 1))
-        guess = next(s for limit, s in sorted(GUESS_EVALUATION_SECONDS.items()) if n <= limit)
+        buckets = sorted(GUESS_EVALUATION_SECONDS.items())
+        guess = next((s for limit, s in buckets if n <= limit), buckets[-1][1])
         return _lookup(self.evaluation, evaluation_key(cfg), guess)
 
 

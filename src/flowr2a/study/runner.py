@@ -85,9 +85,9 @@ def run_plan(plan: StudyPlan, jobs: int, threads: int, root: Path, log_dir: Path
                     command = task_command(task, log_dir, root, threads)
                     out.write(" ".join(command) + "\n")
                     out.flush()
-                    process = subprocess.Popen(
-                        command, cwd=ROOT, stdout=out, stderr=subprocess.STDOUT, env=env
-                    )
+                    # In the caller's directory, like label_once: relative paths (data.root=...) name
+                    # the same folders in every task.
+                    process = subprocess.Popen(command, stdout=out, stderr=subprocess.STDOUT, env=env)
                 running.append(Running(task, process, log, time.monotonic()))
             time.sleep(POLL_SECONDS)
             for job in [r for r in running if r.process.poll() is not None]:
@@ -97,7 +97,7 @@ def run_plan(plan: StudyPlan, jobs: int, threads: int, root: Path, log_dir: Path
                     untrained.discard(job.task.model)
                 if job.process.returncode != 0:
                     failed.append((job.task, job.log))
-                    queue = _drop_dependents(queue, job.task, failed)
+                    queue = _drop_dependents(queue, job.task, job.log, failed)
             now = time.monotonic()
             # Running tasks count up to 95 % of their estimate, so the bar moves and the ETA stays honest.
             bar.n = round(finished + sum(min(now - r.started, 0.95 * r.task.estimate) for r in running))
@@ -115,10 +115,11 @@ def _ready(task: Task, untrained: set[str]) -> bool:
     return task.kind == "train" or task.model not in untrained
 
 
-def _drop_dependents(queue: list[Task], failed_task: Task, failed: list) -> list[Task]:
-    """A model whose training failed cannot be evaluated: its evaluation task fails with it."""
+def _drop_dependents(queue: list[Task], failed_task: Task, log: Path, failed: list) -> list[Task]:
+    """A model whose training failed cannot be evaluated: its evaluation task fails with it (the training's
+    log says why)."""
     if failed_task.kind != "train":
         return queue
     dependents = [t for t in queue if t.model == failed_task.model]
-    failed.extend((t, failed[-1][1]) for t in dependents)
+    failed.extend((t, log) for t in dependents)
     return [t for t in queue if t.model != failed_task.model]
