@@ -30,7 +30,7 @@ stages:  # one fit: stage-1 epochs, then stage-2 epochs (the Trainer runs their 
   stage2_epochs: 1  # 0: no stage 2
   stage2_vocab_draws: 32  # vocabulary trajectories (inverse density) beside the N proposals per scene
   stage2_lr: 0.0003
-  stage2_scene_fraction: 0.4  # share of the scenes each stage-2 epoch labels online (its cost: ~0.1 s/scene)
+  stage2_scene_fraction: 0.4  # share of the scenes each stage-2 epoch labels online (scored online, ~20 ms a scene)
 losses:
   decoder: 40.0
   selector: 10.0
