@@ -11,13 +11,15 @@ from pathlib import Path
 
 import pytest
 
-from flowr2a.reports.grid_points import grid_points, sweep_params
+from flowr2a.reports.grid_points import grid_configs, grid_points, sweep_params
 from flowr2a.reports.results import GridResults, metric_value
+from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
 from flowr2a.tracking.run_store import RunStore
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 import report  # noqa: E402
+from conftest import composed  # noqa: E402
 
 SCORES = (
     "pdms",
@@ -187,3 +189,19 @@ def test_an_override_of_a_swept_key_narrows_the_grid_as_on_the_command_line():
     cells = grid_points("table4", ["cell=sigma_0,sigma_002"])
     assert {p.value("cell") for p in cells} == {"sigma_0", "sigma_002"} and len(cells) == 6
     assert grid_points("table4", ["data.root=elsewhere"])[0].params == grid_points("table4")[0].params
+
+
+@pytest.mark.parametrize("grid", ["selector_weights", "table1"])
+def test_grid_points_equal_a_composition_of_their_own_command_line(grid):
+    """A grid is composed once per config-group choice and its plain swept values are set afterwards; each
+    point must still be what Hydra composes from the point's own command line (dict-valued weights, model
+    groups)."""
+    points = [p for p in grid_points(grid) if p.seed == 1]
+    configs = [cfg for p, cfg in grid_configs(grid) if p.seed == 2]  # the seed is the last one's
+    assert len(points) == len(configs) > 1
+    for point, cfg in zip(points, configs):
+        alone = composed(*point.overrides)
+        assert point.run_fingerprint == run_fingerprint(alone)
+        assert point.training_fingerprint == training_fingerprint(alone)
+        cfg.seed = 1
+        assert run_fingerprint(cfg) == point.run_fingerprint

@@ -7,6 +7,7 @@ any other knob changed never slips into the cell.
 
 from __future__ import annotations
 
+import copy
 import functools
 import itertools
 from dataclasses import dataclass
@@ -14,7 +15,7 @@ from pathlib import Path
 
 from hydra import compose, initialize_config_dir
 from hydra.core.override_parser.overrides_parser import OverridesParser
-from omegaconf import OmegaConf
+from omegaconf import DictConfig, OmegaConf
 
 from flowr2a.tracking import run_dirs  # noqa: F401  (the resolvers the configs use)
 from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
@@ -69,28 +70,59 @@ def grid_points(grid: str, base: list[str] = ()) -> list[Point]:
 
 @functools.cache
 def _points(grid: str, base: tuple[str, ...]) -> tuple[Point, ...]:
-    """Composed once per process (a Hydra composition takes ~0.3 s; the config tree does not change
+    """Composed once per process (a Hydra composition takes ~0.5 s; the config tree does not change
     while a report or a study runs)."""
-    return tuple(point for point, _ in grid_configs(grid, list(base)))
+    return tuple(point for point, _ in _configs(grid, list(base), copies=False))
 
 
-def grid_configs(grid: str, base: list[str] = ()):
-    """(Point, composed config) of every point of `grid`. The config is composed once per combination of the
-    swept values and shared by its seeds (its `seed` is the last one's): read anything but the seed."""
+def grid_configs(grid: str, base: list[str] = ()) -> list[tuple[Point, DictConfig]]:
+    """(Point, composed config) of every point of `grid`. A config is shared by a point's seeds (its `seed`
+    is the last one's): read anything but the seed."""
+    return list(_configs(grid, list(base), copies=True))
+
+
+def _configs(grid: str, base: list[str], copies: bool):
+    """(Point, config) of every point: one Hydra composition per combination of the swept config-group
+    choices (e.g. `cell`, `model`); the swept plain values (`sampling.cfg_scale=3`) are set afterwards, as
+    Hydra sets command-line values after the defaults list — on a copy if `copies`, else on the shared
+    composition (the config is then only valid until the next point)."""
     swept = sweep_params(grid)
     narrowed = {k: v for k, v in _narrowed(base).items() if k in swept}  # as on train.py's command line,
     swept |= narrowed  # an override of a swept key in `base` narrows it
     base = [o for o in base if o.split("=")[0].lstrip("+~") not in narrowed]
     seeds = [int(s) for s in swept.pop("seed", ["0"])]
     keys = list(swept)
-    out = []
+    values_of = [k for k in keys if not _is_group(k)]
+    compositions: dict[tuple[str, ...], tuple[DictConfig, dict]] = {}
     with initialize_config_dir(str(CONF), version_base=None):
         for values in itertools.product(*(swept[k] for k in keys)):
             params = tuple(zip(keys, values))
             overrides = [f"grid={grid}", *base, *(f"{k}={v}" for k, v in params)]
-            cfg = compose("config", overrides=overrides)
-            for seed in seeds:  # the seed is a plain key: one composition serves every seed
+            choices = tuple(f"{k}={v}" for k, v in params if k not in values_of)
+            if choices not in compositions:
+                composition = compose("config", overrides=[f"grid={grid}", *base, *choices])
+                original = {k: copy.deepcopy(OmegaConf.select(composition, k)) for k in values_of}
+                compositions[choices] = composition, original
+            composition, original = compositions[choices]
+            cfg = copy.deepcopy(composition) if copies else composition
+            for key, value in params:
+                if key in values_of:
+                    OmegaConf.update(cfg, key, copy.deepcopy(original[key]), merge=False)  # as composed
+                    _set_value(cfg, key, value)
+            for seed in seeds:  # the seed is a plain key: one config serves every seed
                 cfg.seed = seed
                 fingerprints = run_fingerprint(cfg), training_fingerprint(cfg)
-                out.append((Point(grid, params, seed, *fingerprints, (*overrides, f"seed={seed}")), cfg))
-    return out
+                yield Point(grid, params, seed, *fingerprints, (*overrides, f"seed={seed}")), cfg
+
+
+def _is_group(key: str) -> bool:
+    """Whether `key` selects a config group (a folder of conf/, e.g. `cell`, `model`, `hydra/launcher`)."""
+    return (CONF / key.replace(".", "/")).is_dir()
+
+
+def _set_value(cfg: DictConfig, key: str, value: str) -> None:
+    """Set `key=value` as a Hydra command-line override sets a plain value (parsed by Hydra's grammar)."""
+    override = OverridesParser.create().parse_overrides([f"{key}={value}"])[0]
+    if override.is_add() or override.is_delete() or override.is_force_add():
+        raise ValueError(f"grid sweeps set existing keys only; got {key}={value}")
+    OmegaConf.update(cfg, key, override.value(), merge=True)
