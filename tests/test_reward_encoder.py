@@ -5,8 +5,10 @@ import pytest
 import torch
 import yaml
 
-from flowr2a.config_utils import from_dict
+from conftest import composed
+from flowr2a.config_utils import from_dict, plain
 from flowr2a.models.reward_encoder import RewardEncoder, RewardEncoderConfig, RewardSpec, RewardVariant
+from flowr2a.training.planners import planner_module
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 VARIANTS = ("score_only", "sub_rewards", "per_timestep")
@@ -14,7 +16,8 @@ SMALL = RewardEncoderConfig(embed_dim=8, cond_dim=12, continuous_hidden=16, arra
 
 
 def load_variant(name: str) -> RewardVariant:
-    return RewardVariant.from_dict(yaml.safe_load((CONF / "reward" / f"{name}.yaml").read_text()))
+    """conf/reward/<name>.yaml as train.py composes it (its targets interpolate the simulator's config)."""
+    return RewardVariant.from_dict(plain(composed(f"reward={name}"), "reward"))
 
 
 def encoder(name: str = "per_timestep", cfg: RewardEncoderConfig = SMALL) -> RewardEncoder:
@@ -175,6 +178,59 @@ def test_spec_and_variant_errors_name_the_bad_value():
         RewardSpec(name="nc", kind="discrete")
     with pytest.raises(ValueError, match="shape=\\[\\]"):
         RewardSpec(name="ttc_time", kind="array")
+
+
+def test_a_bad_guidance_target_names_the_value_and_what_is_allowed():
+    with pytest.raises(ValueError, match=r"target=0.7; allowed: k / 2"):
+        RewardSpec(name="nc", kind="discrete", num_classes=3, target=0.7)
+    with pytest.raises(ValueError, match=r"target=1.5; allowed: a number in \[0, 1\], 'sampled'"):
+        RewardSpec(name="ep_safe", kind="continuous", target=1.5)
+    with pytest.raises(ValueError, match="target='sampled'; allowed: k / 1"):
+        RewardSpec(name="hc", kind="discrete", num_classes=2, target="sampled")
+    with pytest.raises(ValueError, match="target='best'; allowed: a finite number"):
+        RewardSpec(name="ttc_time", kind="array", shape=(40,), target="best")
+    with pytest.raises(ValueError, match="target=True"):
+        RewardSpec(name="hc", kind="discrete", num_classes=2, target=True)
+    assert RewardSpec(name="nc", kind="discrete", num_classes=3, target=1).target == 1.0  # one spec, one fingerprint
+    with pytest.raises(ValueError, match=r"guided=\['hc'\] names \['hc'\], not in reward variant 'x'"):
+        RewardVariant.from_dict({"name": "x", "specs": [{"name": "nc", "kind": "discrete", "num_classes": 3}],
+                                 "guided": ["hc"]})  # fmt: skip
+
+
+@pytest.mark.parametrize("name", VARIANTS)
+def test_each_variant_guides_the_papers_subset_at_the_best_values(name):
+    """r_high per variant: the paper's subset mapped onto the variant, every guided reward at its best value
+    (NC, HC, DAC, DDC, TTC at the top class, ego_area clear, ttc_time at the simulator's cap), the score sampled."""
+    variant = load_variant(name)
+    expected = {
+        "score_only": ["pdm_score"],
+        "sub_rewards": ["nc", "dac", "ddc", "ttc", "hc", "pdm_score"],
+        "per_timestep": ["nc", "hc", "pdm_score", "ttc_time", "ego_area"],
+    }[name]
+    assert list(variant.guided) == expected
+    best = {"ego_area": 0.0, "ttc_time": 1.5, "pdm_score": "sampled"}
+    for spec in variant.specs:
+        assert spec.target == best.get(spec.name, 1.0), spec.name
+    assert list(composed(f"reward={name}").sampling.guided_rewards) == expected
+
+
+@pytest.mark.parametrize("name", VARIANTS)
+def test_r_high_asks_each_guided_reward_for_its_target_and_nulls_the_others(name):
+    model = planner_module(composed(f"reward={name}")).model
+    variant = model.variant
+    target_score = torch.tensor([[0.91, 0.97, 1.0], [0.5, 0.6, 0.7]])  # (B, N)
+    values, null_mask = model.guided_rewards(target_score, variant.guided)
+    assert null_mask.shape == (2, 3, len(variant.names))
+    for k, spec in enumerate(variant.specs):
+        assert bool(null_mask[..., k].all()) is (spec.name not in variant.guided), spec.name
+        assert values[spec.name].shape == (2, 3, *spec.shape)
+        expected = target_score if spec.target == "sampled" else torch.full((2, 3), spec.target)  # (B, N)
+        flat = values[spec.name].reshape(2, 3, -1)  # (B, N, prod(shape))
+        assert torch.equal(flat, expected[..., None].expand_as(flat)), spec.name
+    if name == "sub_rewards":  # the reward the old r_high asked at its worst value (0) now asks for the best
+        assert values["dac"].unique().tolist() == [1.0] and values["ttc"].unique().tolist() == [1.0]
+    with pytest.raises(ValueError, match="not in reward variant"):
+        model.guided_rewards(target_score, ("nc", "ttc_time", "dac", "pdm_score"))
 
 
 def test_config_probabilities_are_validated():

@@ -27,6 +27,10 @@ import train
         ("model.selector.stage2_heads=false", "stage2_heads"),
         ("stages.stage2_epochs=-1", "stage2_epochs"),
         ("evaluation.split=holdout", "evaluation.split"),
+        ("sampling.guided_rewards=[nc,dac]", r"names \['dac'\], not in reward variant 'per_timestep'"),
+        ("stage2_sampling.guided_rewards=[ttc]", r"stage2_sampling.guided_rewards=\['ttc'\] names"),
+        ("reward.specs.0.target=null", r"guides \['nc'\], which declare no target"),
+        ("reward.specs.0.target=0.7", r"reward spec 'nc': target=0.7; allowed: k / 2"),
     ],
 )
 def test_bad_input_fails_before_any_work(override, message, tmp_path):

@@ -66,4 +66,4 @@ codec:
   y_span: 46.0
   range: 2.0
 flow_min_denominator: 0.05
-ttc_time_cap: ${sim.ttc_time_horizon}  # s: r_high's ttc_time and the selector's ttc_time scale: the simulator's cap
+ttc_time_cap: ${sim.ttc_time_horizon}  # s: the selector's ttc_time scale: the simulator's cap

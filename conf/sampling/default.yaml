@@ -6,5 +6,5 @@ s_min: 0.9
 s_max: 1.0
 t_min: 0.5
 t_max: 0.9
-guided_rewards: [nc, hc, pdm_score, ttc_time, ego_area]  # r_high's rewards; the variant's others are null
+guided_rewards: ${reward.guided}  # r_high's rewards (default: the variant's paper subset); the others are null
 score_weights: {ep: 1.0, ttc: 1.0, hc: 1.0}  # the selector's w_k of EP, TTC, HC (Table 9); inference only

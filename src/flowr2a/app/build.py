@@ -12,6 +12,7 @@ from flowr2a.data.config import SamplerConfig
 from flowr2a.data.pipeline import available_cores, job_from_config
 from flowr2a.evaluation.proposal_metrics import EvaluationConfig
 from flowr2a.flow.sampler import SamplingConfig
+from flowr2a.models.reward_encoder import RewardVariant
 from flowr2a.training.datamodule import DenseRewardDataModule
 from flowr2a.training.planners import check_overrides, planner_kind, planner_module
 from flowr2a.training.stages import StagesConfig
@@ -22,6 +23,8 @@ def build_data(cfg: DictConfig):
     job, vocab = job_from_config(cfg)
     sampler = SamplerConfig.from_dict(plain(cfg, "sampler"))
     sampling = from_dict(SamplingConfig, plain(cfg, "sampling"), "sampling")
+    if planner_kind(cfg) == "flowr2a":  # r_high must ask each guided reward for a declared target
+        RewardVariant.from_dict(plain(cfg, "reward")).check_guided(sampling.guided_rewards)
     evaluation = from_dict(EvaluationConfig, plain(cfg, "evaluation"), "evaluation")
     stages = from_dict(StagesConfig, plain(cfg, "stages"), "stages")
     label_workers = available_cores() if cfg.label_workers is None else int(cfg.label_workers)

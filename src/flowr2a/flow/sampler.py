@@ -54,7 +54,8 @@ class SamplingConfig:
     t_min: float = 0.5  # t_init ~ U(t_min, t_max); 0 = pure noise, 1 = the anchor itself
     t_max: float = 0.9
     # r_high (paper, "Reward Subset for Classifier-Free Guidance"): the rewards the conditional branch asks
-    # for; every other reward of the variant is null. Names the variant lacks are skipped.
+    # for, each its spec's target; every other reward of the variant is null. conf: the variant's `guided`
+    # list; a name the variant lacks, or one without a target, is refused.
     guided_rewards: tuple[str, ...] = ("nc", "hc", "pdm_score", "ttc_time", "ego_area")
     # The selector's aggregation weights w_k of EP, TTC, HC (Table 9): they rank proposals, so they are an
     # inference knob beside the sampling ones, not part of the trained model.

@@ -22,7 +22,7 @@ from flowr2a.flow.sampler import SamplingConfig, guided_decoder_fn, sample
 from flowr2a.flow.trajectory_codec import TrajectoryCodec
 from flowr2a.models.flow_decoder import FlowDecoder, FlowDecoderConfig
 from flowr2a.models.perception import FEATURE_DERIVED, PerceptionConfig, PerceptionEncoder, SceneFeatures
-from flowr2a.models.reward_encoder import RewardEncoder, RewardEncoderConfig, RewardVariant
+from flowr2a.models.reward_encoder import SAMPLED, RewardEncoder, RewardEncoderConfig, RewardVariant
 from flowr2a.models.selector import ModeSelector, SelectorConfig, final_score
 
 
@@ -34,9 +34,7 @@ class FlowR2AConfig:
     selector: SelectorConfig = field(default_factory=SelectorConfig)
     codec: TrajectoryCodec = field(default_factory=TrajectoryCodec)
     flow_min_denominator: float = 0.05  # the 1 - t clip of the velocity conversion, in the loss only
-    ttc_time_cap: float = (
-        1.5  # s: the simulator's ttc_time cap (conf: sim.ttc_time_horizon); r_high asks for it
-    )
+    ttc_time_cap: float = 1.5  # s: the simulator's ttc_time cap (conf: sim.ttc_time_horizon)
 
     @classmethod
     def from_dict(cls, data: dict | None, features: FeatureConfig) -> FlowR2AConfig:
@@ -103,21 +101,20 @@ class FlowR2A(nn.Module):
     def guided_rewards(
         self, target_score: Tensor, guided: tuple[str, ...]
     ) -> tuple[dict[str, Tensor], Tensor]:
-        """r_high for (B, N) proposals and the null mask that keeps only the `guided` rewards."""
-        shape = target_score.shape
+        """r_high for (B, N) proposals and the null mask that keeps only the `guided` rewards: each guided
+        reward asks for its spec's target (a "sampled" one for the (B, N) target scores); the others are
+        nulled, so any valid value serves for them."""
+        self.variant.check_guided(guided)
         values = {}
         for spec in self.variant.specs:
-            full = (*shape, *spec.shape)
-            if spec.name == "pdm_score":
-                values[spec.name] = target_score
-            elif spec.name in ("nc", "hc"):
-                values[spec.name] = torch.ones(full, device=target_score.device)
-            elif spec.name == "ttc_time":
-                values[spec.name] = torch.full(full, self.cfg.ttc_time_cap, device=target_score.device)
-            else:  # ego_area all clear (zeros); the rest is nulled, any valid value serves
-                values[spec.name] = torch.zeros(full, device=target_score.device)
+            full = (*target_score.shape, *spec.shape)
+            if spec.target == SAMPLED:
+                values[spec.name] = target_score.reshape(*target_score.shape, *[1] * len(spec.shape)).expand(full)
+            else:
+                fill = 0.0 if spec.target is None else spec.target
+                values[spec.name] = torch.full(full, fill, device=target_score.device)
         keep = [name for name in self.reward_encoder.names if name in guided]
-        return values, self.reward_encoder.null_mask_for(keep, shape).to(target_score.device)
+        return values, self.reward_encoder.null_mask_for(keep, target_score.shape).to(target_score.device)
 
     def guidance_conditions(self, target_score: Tensor, guided: tuple[str, ...]) -> tuple[Tensor, Tensor]:
         """The reward encoder's r_high and null conditions (B, N, C) each, for (B, N) target scores."""

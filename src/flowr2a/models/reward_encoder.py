@@ -5,7 +5,8 @@
     r_c     = MLP(concat_k r_k^emb)
 
 Which rewards exist is data, not code: a `RewardVariant` (conf/reward/*.yaml) lists `RewardSpec`s and the
-encoder builds one embedder and one null token per spec. The training loop owns the randomness: it draws
+encoder builds one embedder and one null token per spec. Guidance is data too: each spec declares the value
+r_high asks for (its `target`) and the variant lists the rewards r_high guides by default (`guided`). The training loop owns the randomness: it draws
 `sample_drop_mask` (classifier-free-guidance dropout) and calls `add_noise` (continuous-reward noise
 augmentation, training only) before `forward`; inference builds masks with `null_mask_for`.
 """
@@ -22,6 +23,7 @@ from torch import Tensor, nn
 from flowr2a.config_utils import from_dict
 
 KINDS = ("discrete", "continuous", "array")
+SAMPLED = "sampled"  # a target drawn per proposal from U[sampling.s_min, s_max]: the paper's target score
 MAX_PERIOD = 10_000.0  # longest sinusoid period, as for diffusion time embeddings
 GRID_TOLERANCE = 1e-3  # how far a discrete value may sit from its class grid (float16 storage)
 
@@ -34,6 +36,9 @@ class RewardSpec:
     shape: tuple[int, ...] = ()  # array only: the per-sample shape, e.g. (40,) or (8, 2)
     noise: bool = False  # continuous only: receives N(0, sigma^2) noise augmentation during training
     scale: float = 1.0  # continuous only: value * scale enters the sinusoid (1: reference, low frequencies)
+    # r_high: what guidance asks of this reward (paper: its best value) — a number (every entry of an array)
+    # or "sampled" (continuous only: the sampling control U[s_min, s_max]); null: it cannot be guided.
+    target: float | str | None = None
 
     def __post_init__(self):
         where = f"reward spec {self.name!r}"
@@ -56,6 +61,26 @@ class RewardSpec:
             raise ValueError(f"{where}: noise=true is only allowed for kind 'continuous', not {self.kind!r}")
         if not self.scale > 0:
             raise ValueError(f"{where}: scale={self.scale!r} must be > 0")
+        self._check_target(where)
+
+    def _check_target(self, where: str) -> None:
+        target = self.target
+        if isinstance(target, int) and not isinstance(target, bool):
+            object.__setattr__(self, "target", float(target))  # `target: 1` is the same spec as 1.0
+        if target is None or (target == SAMPLED and self.kind == "continuous"):
+            return
+        allowed = {
+            "discrete": f"k / {(self.num_classes or 2) - 1} for k in 0..{(self.num_classes or 2) - 1}",
+            "continuous": f"a number in [0, 1], {SAMPLED!r} or null",
+            "array": "a finite number (every entry) or null",
+        }[self.kind]
+        number = isinstance(target, (int, float)) and not isinstance(target, bool) and math.isfinite(target)
+        if number and self.kind == "discrete":
+            number = not _off_grid(torch.tensor(float(target)), self).item()
+        elif number and self.kind == "continuous":
+            number = 0.0 <= target <= 1.0
+        if not number:
+            raise ValueError(f"{where}: target={target!r}; allowed: {allowed}")
 
     def to_index(self, value: Tensor) -> Tensor:
         """Discrete value (...) in {0, 1/(C-1), ..., 1} -> class index (...) int64."""
@@ -66,6 +91,7 @@ class RewardSpec:
 class RewardVariant:
     name: str
     specs: tuple[RewardSpec, ...]
+    guided: tuple[str, ...] = ()  # the rewards r_high guides by default (`sampling.guided_rewards`)
 
     def __post_init__(self):
         if not self.specs:
@@ -74,28 +100,50 @@ class RewardVariant:
         duplicates = sorted({n for n in names if names.count(n) > 1})
         if duplicates:
             raise ValueError(f"reward variant {self.name!r} lists {duplicates} more than once")
+        self.check_guided(self.guided, f"reward variant {self.name!r}: guided")
 
     @property
     def names(self) -> tuple[str, ...]:
         return tuple(spec.name for spec in self.specs)
+
+    def spec(self, name: str) -> RewardSpec:
+        return self.specs[self.names.index(name)]
+
+    def check_guided(self, guided: Iterable[str], where: str = "sampling.guided_rewards") -> None:
+        """Refuse guiding a reward the variant lacks, or one without a target (r_high would not know what
+        to ask of it)."""
+        guided = list(guided)
+        unknown = [name for name in guided if name not in self.names]
+        if unknown:
+            raise ValueError(f"{where}={guided} names {unknown}, not in reward variant {self.name!r} "
+                             f"{list(self.names)}")  # fmt: skip
+        untargeted = [name for name in guided if self.spec(name).target is None]
+        if untargeted:
+            raise ValueError(
+                f"{where}={guided} guides {untargeted}, which declare no target in reward variant "
+                f"{self.name!r}; guidable: {[s.name for s in self.specs if s.target is not None]}"
+            )
 
     @classmethod
     def from_dict(cls, data: Mapping, path: str = "reward") -> RewardVariant:
         """Strict build from a plain mapping (or a Hydra node): `{name: str, specs: [RewardSpec fields]}`."""
         if not isinstance(data, Mapping):
             raise ValueError(f"{path} must be a mapping with keys ['name', 'specs']; got {data!r}")
-        unknown = sorted(set(data) - {"name", "specs"})
+        unknown = sorted(set(data) - {"name", "specs", "guided"})
         missing = sorted({"name", "specs"} - set(data))
         if unknown or missing:
             raise ValueError(
-                f"{path}: unknown keys {unknown}, missing keys {missing}; allowed: ['name', 'specs']"
+                f"{path}: unknown keys {unknown}, missing keys {missing}; allowed: ['name', 'specs', 'guided']"
             )
         if isinstance(data["specs"], (str, Mapping)) or not isinstance(data["specs"], Iterable):
             raise ValueError(f"{path}.specs must be a list of reward specs; got {data['specs']!r}")
         specs = tuple(
             from_dict(RewardSpec, _plain(spec), f"{path}.specs[{i}]") for i, spec in enumerate(data["specs"])
         )
-        return cls(name=data["name"], specs=specs)
+        guided = data.get("guided", ())
+        if isinstance(guided, (str, Mapping)) or not isinstance(guided, Iterable):
+            raise ValueError(f"{path}.guided must be a list of reward names; got {guided!r}")
+        return cls(name=data["name"], specs=specs, guided=tuple(guided))
 
 
 @dataclass(frozen=True)

@@ -89,6 +89,7 @@ class FlowR2AModule(L.LightningModule):
         self.optim = from_dict(OptimConfig, optim, "optim")
         self.stages = from_dict(StagesConfig, stages, "stages")
         self.stage2_sampling = from_dict(SamplingConfig, sampling, "sampling")  # proposals of stage 2
+        self.variant.check_guided(self.stage2_sampling.guided_rewards, "stage2_sampling.guided_rewards")
         if self.stages.stage2_epochs and not self.model.cfg.selector.stage2_heads:
             raise ValueError(
                 f"stages.stage2_epochs={self.stages.stage2_epochs} needs model.selector.stage2_heads=true "
