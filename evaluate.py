@@ -15,34 +15,9 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from flowr2a.app.build import build_data, load_trained
-from flowr2a.config_utils import plain
+from flowr2a.app.build import build_data, load_checkpoint
 from flowr2a.evaluation.evaluate import evaluate_planner, results_table
-from flowr2a.training.planners import PLANNER_CLASSES, planner_kind
-
-
-def load_checkpoint(cfg: DictConfig):
-    """The checkpoint's module (of `model.kind`) with this command line's inference knobs, refused if it was
-    trained with another reward variant (FlowR2A), features or vocabulary."""
-    if not cfg.checkpoint:
-        raise ValueError("checkpoint=<path to a .ckpt> is required")
-    path = Path(hydra.utils.to_absolute_path(cfg.checkpoint))
-    if not path.is_file():
-        raise FileNotFoundError(f"checkpoint {path} does not exist")
-    kind = planner_kind(cfg)
-    module = load_trained(PLANNER_CLASSES[kind], path, cfg)
-    for key in ("reward", "features", "vocab") if kind == "flowr2a" else ("features", "vocab"):
-        trained, given = module.hparams[key], plain(cfg, key)
-        if trained != given:
-            raise ValueError(
-                f"checkpoint {path} was trained with {key}={_short(trained)}, this command gives "
-                f"{key}={_short(given)}; pass the checkpoint's {key} config"
-            )
-    return module
-
-
-def _short(node: dict) -> str:
-    return repr(node.get("name", node))[:120]
+from flowr2a.training.planners import planner_kind
 
 
 @hydra.main(version_base=None, config_path="conf", config_name="evaluate")

@@ -3,6 +3,7 @@ writes finite metrics into its record."""
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import sys
@@ -58,6 +59,11 @@ def test_tiny_end_to_end_run_writes_finite_metrics(tiny_run):
     for component in ("perception", "reward_encoder", "denoising", "selector"):  # Table 7, per scene
         assert 0 < metrics[f"latency/{component}_ms"] < metrics["latency/total_ms"], component
     assert record["config"]["sigma"] == 0.05
+    (log,) = (tiny_run.run_dir / "logs").glob("**/metrics.csv")  # stage 1's condition use, per validation
+    rows = [row for row in csv.DictReader(log.open()) if row.get("val/decoder/condition_gain")]
+    given, null = float(rows[0]["val/decoder/flow_given_r"]), float(rows[0]["val/decoder/flow_null_r"])
+    assert given > 0 and null > 0
+    assert float(rows[0]["val/decoder/condition_gain"]) == pytest.approx(1 - given / null, rel=1e-4)
 
 
 def test_resume_continues_from_the_checkpoint_into_stage_2(tiny_run, tmp_path):

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import lightning as L
+from hydra.utils import to_absolute_path
 from omegaconf import DictConfig
 
 from flowr2a.config_utils import from_dict, plain
@@ -14,7 +15,7 @@ from flowr2a.evaluation.proposal_metrics import EvaluationConfig
 from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.reward_encoder import RewardVariant
 from flowr2a.training.datamodule import DenseRewardDataModule
-from flowr2a.training.planners import check_overrides, planner_kind, planner_module
+from flowr2a.training.planners import PLANNER_CLASSES, check_overrides, planner_kind, planner_module
 from flowr2a.training.stages import StagesConfig
 
 
@@ -61,3 +62,27 @@ def load_trained(module_class, checkpoint: Path, cfg: DictConfig):
     if hasattr(module, "apply_inference_knobs"):
         module.apply_inference_knobs(plain(cfg, "model"))
     return module
+
+
+def load_checkpoint(cfg: DictConfig):
+    """The checkpoint's module (of `model.kind`) with this command line's inference knobs, refused if it was
+    trained with another reward variant (FlowR2A), features or vocabulary."""
+    if not cfg.checkpoint:
+        raise ValueError("checkpoint=<path to a .ckpt> is required")
+    path = Path(to_absolute_path(cfg.checkpoint))
+    if not path.is_file():
+        raise FileNotFoundError(f"checkpoint {path} does not exist")
+    kind = planner_kind(cfg)
+    module = load_trained(PLANNER_CLASSES[kind], path, cfg)
+    for key in ("reward", "features", "vocab") if kind == "flowr2a" else ("features", "vocab"):
+        trained, given = module.hparams[key], plain(cfg, key)
+        if trained != given:
+            raise ValueError(
+                f"checkpoint {path} was trained with {key}={_short(trained)}, this command gives "
+                f"{key}={_short(given)}; pass the checkpoint's {key} config"
+            )
+    return module
+
+
+def _short(node: dict) -> str:
+    return repr(node.get("name", node))[:120]

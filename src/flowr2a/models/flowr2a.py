@@ -10,6 +10,7 @@ toward r_high, then the selector picks one.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 
 import torch
@@ -86,10 +87,28 @@ class FlowR2A(nn.Module):
         # 1. Label smoothing on the continuous rewards (training only), then the CFG dropout modes.
         rewards = self.reward_encoder.add_noise(rewards, sigma)
         drop = self.reward_encoder.sample_drop_mask(x.shape[:2], device=x.device)  # (B, n, R)
-        cond = self.reward_encoder(rewards, drop)  # (B, n, C)
         # 2. A point of the probability path and the decoder's clean-trajectory estimate.
         t = torch.rand(x.shape[:2], device=x.device)  # (B, n)
-        eps = torch.randn_like(x)
+        return self._flow_loss(features, x, self.reward_encoder(rewards, drop), t, torch.randn_like(x))
+
+    def condition_use(
+        self, features: SceneFeatures, batch: dict[str, Tensor], generator: torch.Generator
+    ) -> dict[str, Tensor]:
+        """How much the decoder uses its condition: the flow loss of the (a, r) draw given every reward and
+        given none (all null), at the same path points (drawn from `generator`, so that measuring leaves the
+        global random stream, and so training, unchanged). A decoder that ignores r scores them equal."""
+        x = self.cfg.codec.encode(batch["decoder/trajectory"])  # (B, n, 8, 4)
+        rewards = {name: batch[f"decoder/{name}"] for name in self.reward_encoder.names}
+        t = torch.rand(x.shape[:2], generator=generator, device=generator.device).to(x.device)  # (B, n)
+        eps = torch.randn(x.shape, generator=generator, device=generator.device).to(x.device)
+        given = torch.zeros((*x.shape[:2], len(self.reward_encoder.names)), dtype=torch.bool, device=x.device)
+        losses = {
+            name: self._flow_loss(features, x, self.reward_encoder(rewards, mask), t, eps)
+            for name, mask in (("flow_given_r", given), ("flow_null_r", ~given))
+        }
+        return {**losses, "condition_gain": 1 - losses["flow_given_r"] / losses["flow_null_r"]}
+
+    def _flow_loss(self, features: SceneFeatures, x: Tensor, cond: Tensor, t: Tensor, eps: Tensor) -> Tensor:
         x_pred = self.decoder(interpolate(x, eps, t), t, cond, features.context, features.agents)
         return flow_loss(x_pred, x, eps, t, self.cfg.flow_min_denominator)
 
@@ -99,26 +118,34 @@ class FlowR2A(nn.Module):
 
     # ----------------------------------------------------------------------------------- inference
     def guided_rewards(
-        self, target_score: Tensor, guided: tuple[str, ...]
+        self, target_score: Tensor, guided: tuple[str, ...], requested: Mapping[str, float] | None = None
     ) -> tuple[dict[str, Tensor], Tensor]:
         """r_high for (B, N) proposals and the null mask that keeps only the `guided` rewards: each guided
         reward asks for its spec's target (a "sampled" one for the (B, N) target scores); the others are
-        nulled, so any valid value serves for them."""
+        nulled, so any valid value serves for them. `requested` asks named rewards for other values (every
+        entry of an array), guided whether listed in `guided` or not: the conditioning-fidelity sweeps."""
         self.variant.check_guided(guided)
+        requested = dict(requested or {})
+        unknown = sorted(set(requested) - set(self.variant.names))
+        if unknown:
+            raise ValueError(f"requested rewards {unknown} are not in reward variant {self.variant.name!r} "
+                             f"{list(self.variant.names)}")  # fmt: skip
         values = {}
         for spec in self.variant.specs:
             full = (*target_score.shape, *spec.shape)
-            if spec.target == SAMPLED:
+            if spec.name not in requested and spec.target == SAMPLED:
                 values[spec.name] = target_score.reshape(*target_score.shape, *[1] * len(spec.shape)).expand(full)
             else:
-                fill = 0.0 if spec.target is None else spec.target
-                values[spec.name] = torch.full(full, fill, device=target_score.device)
-        keep = [name for name in self.reward_encoder.names if name in guided]
+                fill = requested.get(spec.name, 0.0 if spec.target is None else spec.target)
+                values[spec.name] = torch.full(full, float(fill), device=target_score.device)
+        keep = [name for name in self.reward_encoder.names if name in guided or name in requested]
         return values, self.reward_encoder.null_mask_for(keep, target_score.shape).to(target_score.device)
 
-    def guidance_conditions(self, target_score: Tensor, guided: tuple[str, ...]) -> tuple[Tensor, Tensor]:
+    def guidance_conditions(
+        self, target_score: Tensor, guided: tuple[str, ...], requested: Mapping[str, float] | None = None
+    ) -> tuple[Tensor, Tensor]:
         """The reward encoder's r_high and null conditions (B, N, C) each, for (B, N) target scores."""
-        rewards, keep_mask = self.guided_rewards(target_score, guided)
+        rewards, keep_mask = self.guided_rewards(target_score, guided, requested)
         return self.reward_encoder(rewards, keep_mask), self.reward_encoder(
             rewards, torch.ones_like(keep_mask)
         )
@@ -146,12 +173,17 @@ class FlowR2A(nn.Module):
 
     @torch.no_grad()
     def sample_proposals(
-        self, features: SceneFeatures, sampling: SamplingConfig, generator: torch.Generator | None = None
+        self,
+        features: SceneFeatures,
+        sampling: SamplingConfig,
+        generator: torch.Generator | None = None,
+        requested: Mapping[str, float] | None = None,
     ) -> Tensor:
-        """N proposals (B, N, 8, 3) from the anchor under reward guidance, each with its own r_high, t_init."""
+        """N proposals (B, N, 8, 3) from the anchor under reward guidance, each with its own r_high, t_init
+        (`requested`: see `guided_rewards`)."""
         target_score, t_init = sampling.draw_controls(features.anchor.shape[0], generator)  # (B, N) each
         conditions = self.guidance_conditions(
-            target_score.to(features.anchor.device), sampling.guided_rewards
+            target_score.to(features.anchor.device), sampling.guided_rewards, requested
         )
         return self.denoise(features, conditions, t_init, sampling, generator)
 

@@ -153,7 +153,13 @@ class FlowR2AModule(L.LightningModule):
         return losses["total"]
 
     def validation_step(self, batch, batch_index):
-        self._log(self._losses(batch, "val"), "val", len(batch["scene_index"]))
+        losses = self._losses(batch, "val")
+        if self.stage == 1:  # the decoder's use of its condition, a learning curve beside the losses
+            features = self.model.encode_scene(batch)
+            generator = torch.Generator().manual_seed(batch_index)  # the same path points every epoch
+            use = self.model.condition_use(features, batch, generator)
+            losses |= {f"decoder/{k}": v for k, v in use.items()}
+        self._log(losses, "val", len(batch["scene_index"]))
 
     def _log(self, losses: dict[str, torch.Tensor], split: str, batch_size: int) -> None:
         prefix = f"{split}/" if self.stage == 1 else f"{split}/stage2/"

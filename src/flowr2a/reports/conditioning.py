@@ -1,0 +1,142 @@
+"""The conditioning-fidelity report: requested versus achieved value of each reward (a calibration figure and
+a slope / R² table), from `flowr2a.evaluation.conditioning` records, with 95 % bootstrap CIs over scenes.
+
+The slope is that of the achieved-versus-requested line through the mean over scenes and proposals at
+each requested value: 1 is perfect calibration (the units are the condition's), 0 a decoder that ignores
+the reward. R² is the share of the proposals' achieved-value variance that the requested value explains.
+Its CI and the slope's come from `scipy.stats.bootstrap` resampling scenes (each scene keeps all its
+requested values: the comparison is paired), with a fixed seed.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from flowr2a.evaluation.conditioning import FidelityRecords, Point
+from flowr2a.reports.figures import new_figure
+
+BOOTSTRAP_SEED = 0
+BOOTSTRAP_RESAMPLES = 999
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """One reward at one t_init: requested values, achieved means (and 95 % CI), the line's slope."""
+
+    reward: str
+    t_init: float
+    requested: tuple[float, ...]
+    achieved: tuple[float, ...]
+    achieved_ci: tuple[tuple[float, float], ...]
+    pdms: tuple[float, ...]  # the proposals' mean PDM score at each requested value
+    ep: tuple[float, ...]  # and their mean EP (not safety-masked: how far they go)
+    slope: float
+    slope_ci: tuple[float, float]
+    r2: float
+
+
+def calibrations(records: FidelityRecords) -> list[Calibration]:
+    groups: dict[tuple[str, float], list[int]] = {}
+    for i, point in enumerate(records.points):
+        groups.setdefault((point.reward, point.t_init), []).append(i)
+    return [_calibration(records, reward, t, sorted(rows, key=lambda i: records.points[i].requested))
+            for (reward, t), rows in groups.items()]  # fmt: skip
+
+
+def _calibration(records: FidelityRecords, reward: str, t_init: float, rows: list[int]) -> Calibration:
+    x = np.array([records.points[i].requested for i in rows])  # (V,)
+    per_scene = records.achieved[rows].mean(axis=2).T  # (S, V): each scene's mean over its proposals
+    scenes = np.arange(per_scene.shape[0])
+    boot = lambda statistic: stats.bootstrap(
+        (scenes,), lambda idx: statistic(per_scene[idx]), vectorized=False, paired=True,
+        n_resamples=BOOTSTRAP_RESAMPLES, confidence_level=0.95, method="percentile",
+        random_state=np.random.default_rng(BOOTSTRAP_SEED),
+    ).confidence_interval  # fmt: skip
+    slope_of = lambda table: float(np.polyfit(x, table.mean(axis=0), 1)[0]) if len(x) > 1 else float("nan")
+    means = per_scene.mean(axis=0)
+    value_cis = [tuple(boot(lambda t, v=v: t[:, v].mean())) for v in range(len(x))]
+    proposals = records.achieved[rows]  # (V, S, N)
+    requested = np.broadcast_to(x[:, None, None], proposals.shape)
+    r2 = np.corrcoef(requested.ravel(), proposals.ravel())[0, 1] ** 2 if proposals.std() > 0 else 0.0
+    return Calibration(
+        reward, t_init, tuple(x.tolist()), tuple(means.tolist()), tuple(value_cis),
+        tuple(records.outcomes["pdm_score"][rows].mean(axis=(1, 2)).tolist()),
+        tuple(records.outcomes["ep"][rows].mean(axis=(1, 2)).tolist()),
+        slope_of(per_scene), tuple(boot(slope_of)) if len(x) > 1 else (float("nan"),) * 2, float(r2),
+    )  # fmt: skip
+
+
+def calibration_table(rows: list[Calibration], title: str) -> str:
+    lines = [
+        f"**{title}**",
+        "",
+        "| reward | t_init | requested -> achieved (mean over scenes and proposals) | slope [95 % CI] | R² | "
+        "proposals' PDMS, EP (lowest -> highest requested) |",
+        "|---|---|---|---|---|---|",
+    ]
+    for c in rows:
+        pairs = ", ".join(f"{r:g} -> {a:.3f}" for r, a in zip(c.requested, c.achieved))
+        lines.append(
+            f"| {c.reward} | {c.t_init:g} | {pairs} | {c.slope:.3f} [{c.slope_ci[0]:.3f}, {c.slope_ci[1]:.3f}] "
+            f"| {c.r2:.3f} | {c.pdms[0]:.3f} -> {c.pdms[-1]:.3f}, {c.ep[0]:.3f} -> {c.ep[-1]:.3f} |"
+        )
+    return "\n".join(lines) + "\n"
+
+
+def calibration_figure(rows: list[Calibration], path: Path, title: str) -> Path:
+    """One panel per reward: achieved against requested, a line per t_init with its 95 % CI band, and the
+    diagonal of perfect calibration."""
+    rewards = list(dict.fromkeys(c.reward for c in rows))
+    figure, axes = new_figure(len(rewards), width=3.2)
+    for ax, reward in zip(axes, rewards):
+        for c in (c for c in rows if c.reward == reward):
+            low, high = np.array(c.achieved_ci).T
+            (line,) = ax.plot(c.requested, c.achieved, marker="o", label=f"t_init {c.t_init:g}")
+            ax.fill_between(c.requested, low, high, color=line.get_color(), alpha=0.25)
+        span = [min(c.requested[0] for c in rows if c.reward == reward),
+                max(c.requested[-1] for c in rows if c.reward == reward)]  # fmt: skip
+        ax.plot(span, span, color="grey", linestyle=":", label="calibrated")
+        ax.set(title=reward, xlabel="requested", ylabel="achieved")
+        ax.grid(alpha=0.3)
+    axes[0].legend(fontsize=7)
+    figure.suptitle(title, fontsize=9)
+    figure.savefig(path)
+    return path
+
+
+def write_report(records: FidelityRecords, directory: Path, name: str, about: str) -> list[Path]:
+    """`<name>.md` (the table), `<name>.png` (the figure) and `<name>.npz` (the per-scene records)."""
+    directory.mkdir(parents=True, exist_ok=True)
+    rows = calibrations(records)
+    scenes, proposals = records.achieved.shape[1:]
+    title = f"Conditioning fidelity, {records.variant}: {scenes} scenes x {proposals} proposals per point; {about}"
+    md = directory / f"{name}.md"
+    md.write_text(calibration_table(rows, title))
+    png = calibration_figure(rows, directory / f"{name}.png", title)
+    npz = directory / f"{name}.npz"
+    np.savez_compressed(
+        npz, achieved=records.achieved.astype(np.float32),
+        **{f"outcome_{k}": v.astype(np.float32) for k, v in records.outcomes.items()},
+        points=json.dumps([vars(p) for p in records.points]), variant=records.variant, about=about,
+    )  # fmt: skip
+    return [md, png, npz]
+
+
+def read_records(path: Path) -> FidelityRecords:
+    with np.load(path) as data:
+        points = [Point(**p) for p in json.loads(str(data["points"]))]
+        outcomes = {k.removeprefix("outcome_"): data[k].astype(np.float64) for k in data.files if k.startswith("outcome_")}
+        return FidelityRecords(str(data["variant"]), points, data["achieved"].astype(np.float64), outcomes)
+
+
+def scenes_in(path: Path) -> int:
+    """How many scenes an existing report's records hold (0 if there is none)."""
+    if not path.is_file():
+        return 0
+    with np.load(path) as data:
+        return int(data["achieved"].shape[1])
