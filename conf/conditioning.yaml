@@ -14,9 +14,9 @@ conditioning:
   t_init: [0.0, 0.7]  # 0: from pure noise, the condition alone; 0.7: anchored, as inference samples
   rewards: []  # the rewards swept; empty: every reward of the variant
   continuous: [0.0, 0.2, 0.4, 0.6, 0.8, 1.0]  # requested scores (pdm_score, ep_safe)
-  arrays:  # requested constants, every entry, in each array's units
-    ttc_time: [0.0, 0.3, 0.6, 0.9, 1.2, 1.5]  # s; 0: a TTC event at every step, 1.5: none
-    ego_area: [0.0, 1.0]  # flags; 1: off the drivable area and against traffic at every step
+  arrays:  # requested arrays as the simulator labels them; null: no event
+    ttc_time: {profile: contact, values: [0.5, 1.0, 2.0, 3.0, null]}  # s of a first contact (counting down to 0)
+    ego_area: {profile: flagged_from, values: [1.0, 2.0, 3.0, null]}  # s from which every flag is set
 report:
   dir: reports/conditioning
   name: null  # the report's file name; null: the reward variant's name

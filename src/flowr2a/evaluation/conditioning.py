@@ -7,8 +7,10 @@ its targets; the target score drawn as in inference); the unconditional branch i
 sampled proposals — all of them, not the selector's pick — are simulated by our scorer and the reward's
 achieved value is read from the simulation in the condition's own units (a class value, a score, seconds;
 an array's mean over its entries), so a perfectly calibrated decoder lies on the diagonal. Requested bad
-values (NC = 0, ttc_time = 0 s, every ego_area flag set) are part of the sweep: a model that follows its
-condition must generate them too.
+values (NC = 0, a TTC contact at 0.5 s, off the drivable area from 1 s on) are part of the sweep: a model
+that follows its condition must generate them too. Array rewards are requested as the arrays the simulator
+labels (a ttc_time counting down to a contact, ego_area flags from a time on), not as constants that no
+trajectory can earn.
 
 Every point of one batch is decoded in one guided sampling call (its proposals side by side on the
 proposal axis, each with its own condition and t_init) and every scene is simulated in one scorer call.
@@ -35,6 +37,26 @@ from flowr2a.sim.scorer import score_sets
 OUTCOMES = ("pdm_score", "ep", "nc")  # what each point also records beside the swept reward (ep: unmasked)
 
 
+PROFILES = ("constant", "contact", "flagged_from")
+
+
+@dataclass(frozen=True)
+class ArraySweep:
+    """Requested arrays of one array reward, each from one value: "constant" fills every entry with it;
+    "contact" is the ttc_time of a first at-fault contact at that many seconds (the cap before it, counting
+    down on the TTC projection grid, 0 from it on: what the simulator labels); "flagged_from" sets every
+    ego_area flag from that many seconds on. A null value is the array without an event (the cap, all clear)."""
+
+    profile: str = "constant"
+    values: tuple[float | None, ...] = ()
+
+    def __post_init__(self):
+        if self.profile not in PROFILES:
+            raise ValueError(f"conditioning.arrays profile={self.profile!r}; allowed: {list(PROFILES)}")
+        if not self.values:
+            raise ValueError(f"conditioning.arrays ({self.profile}) needs values")
+
+
 @dataclass(frozen=True)
 class ConditioningConfig:
     split: str = "test"
@@ -44,9 +66,11 @@ class ConditioningConfig:
     t_init: tuple[float, ...] = (0.0, 0.7)  # 0: from pure noise (the condition alone); 0.7: anchored
     rewards: tuple[str, ...] = ()  # the rewards swept; empty: every reward of the variant
     continuous: tuple[float, ...] = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)  # requested scores
-    # Requested constants per array reward (every entry), in its units: ttc_time seconds, ego_area flags.
-    arrays: dict[str, tuple[float, ...]] = field(
-        default_factory=lambda: {"ttc_time": (0.0, 0.3, 0.6, 0.9, 1.2, 1.5), "ego_area": (0.0, 1.0)}
+    arrays: dict[str, ArraySweep] = field(
+        default_factory=lambda: {
+            "ttc_time": ArraySweep("contact", (0.5, 1.0, 2.0, 3.0, None)),
+            "ego_area": ArraySweep("flagged_from", (1.0, 2.0, 3.0, None)),
+        }
     )
 
     def __post_init__(self):
@@ -59,43 +83,75 @@ class ConditioningConfig:
             raise ValueError(f"conditioning.t_init={list(self.t_init)} must be a non-empty list of values in [0, 1)")
         if not self.continuous or not all(0.0 <= v <= 1.0 for v in self.continuous):
             raise ValueError(f"conditioning.continuous={list(self.continuous)} must be values in [0, 1]")
+        arrays = {name: sweep if isinstance(sweep, ArraySweep) else ArraySweep(sweep["profile"], tuple(sweep["values"]))
+                  for name, sweep in self.arrays.items()}  # fmt: skip
+        object.__setattr__(self, "arrays", arrays)
 
     def swept(self, variant: RewardVariant) -> tuple[str, ...]:
-        """The rewards to sweep, checked against the variant (and the array grids) before any work."""
+        """The rewards to sweep, checked against the variant (and the array sweeps) before any work."""
         names = self.rewards or variant.names
         unknown = [name for name in names if name not in variant.names]
         if unknown:
             raise ValueError(
                 f"conditioning.rewards names {unknown}, not in reward variant {variant.name!r} {list(variant.names)}"
             )
-        missing = [n for n in names if variant.spec(n).kind == "array" and not self.arrays.get(n)]
+        missing = [n for n in names if variant.spec(n).kind == "array" and n not in self.arrays]
         if missing:
             raise ValueError(f"conditioning.arrays has no requested values for {missing}; give them in its units")
         return tuple(names)
-
-    def values(self, spec: RewardSpec) -> tuple[float, ...]:
-        """The requested values of one reward: every class, the score grid, or the array's constants."""
-        if spec.kind == "discrete":
-            return tuple(k / (spec.num_classes - 1) for k in range(spec.num_classes))
-        if spec.kind == "continuous":
-            return tuple(self.continuous)
-        return tuple(float(v) for v in self.arrays[spec.name])
 
 
 @dataclass(frozen=True)
 class Point:
     reward: str
-    requested: float
+    requested: float  # in the condition's units; an array's mean over its entries
     t_init: float
+    label: str  # how the requested value reads: "0.5", "contact 2 s", "none"
 
 
-def sweep_points(variant: RewardVariant, cfg: ConditioningConfig) -> list[Point]:
-    return [
-        Point(name, value, t)
-        for name in cfg.swept(variant)
-        for value in cfg.values(variant.spec(name))
-        for t in cfg.t_init
-    ]
+def requested_array(spec: RewardSpec, sweep: ArraySweep, value: float | None, scorer: ScorerConfig) -> np.ndarray:
+    """One requested array (spec.shape) of an ArraySweep value, on the simulator's time grid."""
+    if sweep.profile == "constant":
+        return np.full(spec.shape, 0.0 if value is None else float(value))
+    if sweep.profile == "contact":
+        cap, dt = scorer.ttc_time_horizon, scorer.tracker.dt
+        if value is None:
+            return np.full(spec.shape, cap)
+        grid = scorer.ttc_projection_stride * dt  # s: ttc_time counts down on the projection offsets
+        remaining = value - dt * np.arange(1, spec.shape[-1] + 1)  # (40,) s to the contact at each step
+        ahead = np.minimum(cap, grid * np.ceil(np.round(remaining / grid, 6)))
+        return np.where(remaining > 1e-9, ahead, 0.0)
+    steps = spec.shape[0]  # flagged_from: (8, flags) at 0.5, 1.0, ... 4.0 s
+    times = scorer.tracker.dt * scorer.tracker.num_steps / steps * np.arange(1, steps + 1)
+    flagged = np.zeros(steps, dtype=bool) if value is None else times >= value - 1e-9
+    return np.broadcast_to(flagged[:, None], spec.shape).astype(np.float64)
+
+
+def sweep_requests(variant: RewardVariant, cfg: ConditioningConfig, scorer: ScorerConfig):
+    """[(reward, requested value or array, summary, label)] per reward and value, before the t_init axis."""
+    out = []
+    for name in cfg.swept(variant):
+        spec = variant.spec(name)
+        if spec.kind == "discrete":
+            out += [(name, k / (spec.num_classes - 1), k / (spec.num_classes - 1), f"{k / (spec.num_classes - 1):g}")
+                    for k in range(spec.num_classes)]  # fmt: skip
+        elif spec.kind == "continuous":
+            out += [(name, v, v, f"{v:g}") for v in cfg.continuous]
+        else:
+            sweep = cfg.arrays[name]
+            for value in sweep.values:
+                array = requested_array(spec, sweep, value, scorer)
+                label = "none" if value is None else (f"{value:g}" if sweep.profile == "constant" else f"from {value:g} s")
+                out.append((name, array, float(array.mean()), label))
+    return out
+
+
+def sweep_points(variant: RewardVariant, cfg: ConditioningConfig, scorer: ScorerConfig):
+    """The points (reward x requested value x t_init) and each point's requested value or array."""
+    requests = sweep_requests(variant, cfg, scorer)
+    points = [Point(name, summary, t, label) for name, _, summary, label in requests for t in cfg.t_init]
+    values = [value for _, value, _, _ in requests for _ in cfg.t_init]
+    return points, values
 
 
 @dataclass
@@ -110,16 +166,17 @@ class FidelityRecords:
 
 @torch.no_grad()
 def propose_points(
-    model: FlowR2A, features, points: list[Point], sampling: SamplingConfig, generator: torch.Generator
+    model: FlowR2A, features, points: list[Point], values: list, sampling: SamplingConfig, generator: torch.Generator
 ) -> torch.Tensor:
     """Proposals (B, P, N, 8, 3) of every point in one guided sampling call: the points' conditions and
     t_init side by side on the proposal axis (B, P * N)."""
     batch, n = features.anchor.shape[0], sampling.num_proposals
     highs, nulls, t_inits = [], [], []
-    for point in points:
+    for point, value in zip(points, values):
         target_score, _ = sampling.draw_controls(batch, generator)  # (B, N) the r_high score, as in inference
+        requested = {point.reward: torch.as_tensor(value, dtype=torch.float32)}
         high, null = model.guidance_conditions(
-            target_score.to(features.anchor.device), sampling.guided_rewards, {point.reward: point.requested}
+            target_score.to(features.anchor.device), sampling.guided_rewards, requested
         )  # (B, N, C) each
         highs.append(high)
         nulls.append(null)
@@ -154,7 +211,7 @@ def measure_fidelity(
     pool: ScenePool,
 ) -> FidelityRecords:
     """The sweep on the split's first `cfg.num_scenes` scenes, `cfg.proposals` proposals per point."""
-    points = sweep_points(model.variant, cfg)
+    points, values = sweep_points(model.variant, cfg, scorer)
     sampling = replace(sampling, num_proposals=cfg.proposals)
     generator = torch.Generator().manual_seed(seed)
     model.eval()
@@ -164,7 +221,7 @@ def measure_fidelity(
     for batch in tqdm(loader, total=num_batches, desc=f"fidelity {len(points)} points", unit="batch"):
         keep = min(cfg.batch_size, cfg.num_scenes - len(achieved))
         features = model.encode_scene(batch)
-        proposals = propose_points(model, features, points, sampling, generator).double().cpu().numpy()
+        proposals = propose_points(model, features, points, values, sampling, generator).double().cpu().numpy()
         scenes = [dataset.split.scene(i) for i in batch["scene_index"][:keep].tolist()]
         rewards = [p.reward for p in points]
         for scene_achieved, scene_outcomes in pool.map(

@@ -118,12 +118,13 @@ class FlowR2A(nn.Module):
 
     # ----------------------------------------------------------------------------------- inference
     def guided_rewards(
-        self, target_score: Tensor, guided: tuple[str, ...], requested: Mapping[str, float] | None = None
+        self, target_score: Tensor, guided: tuple[str, ...], requested: Mapping[str, float | Tensor] | None = None
     ) -> tuple[dict[str, Tensor], Tensor]:
         """r_high for (B, N) proposals and the null mask that keeps only the `guided` rewards: each guided
         reward asks for its spec's target (a "sampled" one for the (B, N) target scores); the others are
-        nulled, so any valid value serves for them. `requested` asks named rewards for other values (every
-        entry of an array), guided whether listed in `guided` or not: the conditioning-fidelity sweeps."""
+        nulled, so any valid value serves for them. `requested` asks named rewards for other values (a number
+        for every entry, or an array of the spec's shape), guided whether listed in `guided` or not: the
+        conditioning-fidelity sweeps."""
         self.variant.check_guided(guided)
         requested = dict(requested or {})
         unknown = sorted(set(requested) - set(self.variant.names))
@@ -137,12 +138,13 @@ class FlowR2A(nn.Module):
                 values[spec.name] = target_score.reshape(*target_score.shape, *[1] * len(spec.shape)).expand(full)
             else:
                 fill = requested.get(spec.name, 0.0 if spec.target is None else spec.target)
-                values[spec.name] = torch.full(full, float(fill), device=target_score.device)
+                fill = torch.as_tensor(fill, dtype=torch.float32, device=target_score.device)
+                values[spec.name] = fill.expand(full)  # a number, or an array of spec.shape
         keep = [name for name in self.reward_encoder.names if name in guided or name in requested]
         return values, self.reward_encoder.null_mask_for(keep, target_score.shape).to(target_score.device)
 
     def guidance_conditions(
-        self, target_score: Tensor, guided: tuple[str, ...], requested: Mapping[str, float] | None = None
+        self, target_score: Tensor, guided: tuple[str, ...], requested: Mapping[str, float | Tensor] | None = None
     ) -> tuple[Tensor, Tensor]:
         """The reward encoder's r_high and null conditions (B, N, C) each, for (B, N) target scores."""
         rewards, keep_mask = self.guided_rewards(target_score, guided, requested)
@@ -177,7 +179,7 @@ class FlowR2A(nn.Module):
         features: SceneFeatures,
         sampling: SamplingConfig,
         generator: torch.Generator | None = None,
-        requested: Mapping[str, float] | None = None,
+        requested: Mapping[str, float | Tensor] | None = None,
     ) -> Tensor:
         """N proposals (B, N, 8, 3) from the anchor under reward guidance, each with its own r_high, t_init
         (`requested`: see `guided_rewards`)."""

@@ -30,7 +30,8 @@ class Calibration:
 
     reward: str
     t_init: float
-    requested: tuple[float, ...]
+    requested: tuple[float, ...]  # in the condition's units (an array's mean)
+    labels: tuple[str, ...]  # how each requested value reads ("0.5", "from 2 s", "none")
     achieved: tuple[float, ...]
     achieved_ci: tuple[tuple[float, float], ...]
     pdms: tuple[float, ...]  # the proposals' mean PDM score at each requested value
@@ -64,7 +65,8 @@ def _calibration(records: FidelityRecords, reward: str, t_init: float, rows: lis
     requested = np.broadcast_to(x[:, None, None], proposals.shape)
     r2 = np.corrcoef(requested.ravel(), proposals.ravel())[0, 1] ** 2 if proposals.std() > 0 else 0.0
     return Calibration(
-        reward, t_init, tuple(x.tolist()), tuple(means.tolist()), tuple(value_cis),
+        reward, t_init, tuple(x.tolist()), tuple(records.points[i].label for i in rows), tuple(means.tolist()),
+        tuple(value_cis),
         tuple(records.outcomes["pdm_score"][rows].mean(axis=(1, 2)).tolist()),
         tuple(records.outcomes["ep"][rows].mean(axis=(1, 2)).tolist()),
         slope_of(per_scene), tuple(boot(slope_of)) if len(x) > 1 else (float("nan"),) * 2, float(r2),
@@ -75,12 +77,13 @@ def calibration_table(rows: list[Calibration], title: str) -> str:
     lines = [
         f"**{title}**",
         "",
-        "| reward | t_init | requested -> achieved (mean over scenes and proposals) | slope [95 % CI] | R² | "
+        "| reward | t_init | requested -> achieved (mean over scenes and proposals; arrays: mean of entries) | "
+        "slope [95 % CI] | R² | "
         "proposals' PDMS, EP (lowest -> highest requested) |",
         "|---|---|---|---|---|---|",
     ]
     for c in rows:
-        pairs = ", ".join(f"{r:g} -> {a:.3f}" for r, a in zip(c.requested, c.achieved))
+        pairs = ", ".join(f"{label} -> {a:.3f}" for label, a in zip(c.labels, c.achieved))
         lines.append(
             f"| {c.reward} | {c.t_init:g} | {pairs} | {c.slope:.3f} [{c.slope_ci[0]:.3f}, {c.slope_ci[1]:.3f}] "
             f"| {c.r2:.3f} | {c.pdms[0]:.3f} -> {c.pdms[-1]:.3f}, {c.ep[0]:.3f} -> {c.ep[-1]:.3f} |"
