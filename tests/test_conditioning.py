@@ -19,7 +19,7 @@ from flowr2a.evaluation.conditioning import (
 )
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.models.reward_encoder import RewardVariant
-from flowr2a.reports.conditioning import calibrations, read_records
+from flowr2a.reports.conditioning import calibrations, comparison_table, read_records
 from flowr2a.training.planners import planner_module
 
 
@@ -86,6 +86,14 @@ def test_a_decoder_that_follows_its_condition_has_slope_one_and_one_that_ignores
     assert low < half.achieved[1] < high
 
 
+def test_models_side_by_side_show_each_ones_slope():
+    table = comparison_table({"follows": records_of(lambda v, noise: v + 0.0 * noise),
+                              "ignores": records_of(lambda v, noise: 0.7 + 0.1 * noise)}, 0.0)  # fmt: skip
+    header, _, row, mean = table.strip().splitlines()[2:]
+    assert header == "| reward | follows | ignores |"
+    assert row.startswith("| nc | 1.000 [1.000, 1.000] | ") and mean.startswith("| mean | 1.000 | ")
+
+
 def test_requested_values_enter_the_condition_and_are_guided():
     model = planner_module(composed()).model
     target = torch.full((2, 3), 0.95)
@@ -113,7 +121,9 @@ def test_conditioning_report_of_the_tiny_run(tiny_run, tmp_path):
     assert set(np.unique(records.achieved[nc])) <= {0.0, 0.5, 1.0}
     assert records.achieved[ttc].min() >= 0.0 and records.achieved[ttc].max() <= 1.5 + 1e-6
     assert ((records.outcomes["pdm_score"] >= 0) & (records.outcomes["pdm_score"] <= 1)).all()
+    assert records.condition_use["flow_given_r"] > 0 and records.condition_use["flow_null_r"] > 0
     table = (tmp_path / "per_timestep.md").read_text()
+    assert "the condition explains" in table
     assert table.count("\n| ") == 3 + 1 and "| ttc_time | 0 | from 0.5 s -> " in table  # header + a row per reward
     assert (tmp_path / "per_timestep.png").stat().st_size > 10_000
     before = (tmp_path / "per_timestep.npz").read_bytes()

@@ -162,6 +162,9 @@ class FidelityRecords:
     points: list[Point]
     achieved: np.ndarray
     outcomes: dict[str, np.ndarray]
+    # The decoder's flow loss on the same scenes' (a, r) draws given every reward and given none
+    # (`FlowR2A.condition_use`, batch means): how much of the loss the condition explains.
+    condition_use: dict[str, float] = field(default_factory=dict)
 
 
 @torch.no_grad()
@@ -215,12 +218,14 @@ def measure_fidelity(
     sampling = replace(sampling, num_proposals=cfg.proposals)
     generator = torch.Generator().manual_seed(seed)
     model.eval()
-    achieved, outcomes = [], {k: [] for k in OUTCOMES}
+    achieved, outcomes, use = [], {k: [] for k in OUTCOMES}, []
     num_batches = -(-min(cfg.num_scenes, len(dataset)) // cfg.batch_size)
     loader = islice(dataset.loader(cfg.batch_size, shuffle=False), num_batches)
     for batch in tqdm(loader, total=num_batches, desc=f"fidelity {len(points)} points", unit="batch"):
         keep = min(cfg.batch_size, cfg.num_scenes - len(achieved))
         features = model.encode_scene(batch)
+        losses = model.condition_use(features, batch, torch.Generator().manual_seed(len(use)))
+        use.append({k: float(v) for k, v in losses.items() if k != "condition_gain"})
         proposals = propose_points(model, features, points, values, sampling, generator).double().cpu().numpy()
         scenes = [dataset.split.scene(i) for i in batch["scene_index"][:keep].tolist()]
         rewards = [p.reward for p in points]
@@ -231,4 +236,8 @@ def measure_fidelity(
             for k in OUTCOMES:
                 outcomes[k].append(scene_outcomes[k])
     stack = lambda xs: np.stack(xs, axis=1)  # S x (P, N) -> (P, S, N)
-    return FidelityRecords(model.variant.name, points, stack(achieved), {k: stack(v) for k, v in outcomes.items()})
+    given, null = (float(np.mean([u[k] for u in use])) for k in ("flow_given_r", "flow_null_r"))
+    use_summary = {"flow_given_r": given, "flow_null_r": null, "condition_gain": 1 - given / null}
+    return FidelityRecords(
+        model.variant.name, points, stack(achieved), {k: stack(v) for k, v in outcomes.items()}, use_summary
+    )

@@ -91,6 +91,13 @@ def calibration_table(rows: list[Calibration], title: str) -> str:
     return "\n".join(lines) + "\n"
 
 
+def condition_use_line(use: dict[str, float]) -> str:
+    if not use:
+        return ""
+    return (f"\nFlow loss of the same scenes' (a, r) draws given every reward {use['flow_given_r']:.4f}, given none "
+            f"{use['flow_null_r']:.4f}: the condition explains {100 * use['condition_gain']:.1f} % of it.\n")  # fmt: skip
+
+
 def calibration_figure(rows: list[Calibration], path: Path, title: str) -> Path:
     """One panel per reward: achieved against requested, a line per t_init with its 95 % CI band, and the
     diagonal of perfect calibration."""
@@ -119,13 +126,14 @@ def write_report(records: FidelityRecords, directory: Path, name: str, about: st
     scenes, proposals = records.achieved.shape[1:]
     title = f"Conditioning fidelity, {records.variant}: {scenes} scenes x {proposals} proposals per point; {about}"
     md = directory / f"{name}.md"
-    md.write_text(calibration_table(rows, title))
+    md.write_text(calibration_table(rows, title) + condition_use_line(records.condition_use))
     png = calibration_figure(rows, directory / f"{name}.png", title)
     npz = directory / f"{name}.npz"
     np.savez_compressed(
         npz, achieved=records.achieved.astype(np.float32),
         **{f"outcome_{k}": v.astype(np.float32) for k, v in records.outcomes.items()},
         points=json.dumps([vars(p) for p in records.points]), variant=records.variant, about=about,
+        condition_use=json.dumps(records.condition_use),
     )  # fmt: skip
     return [md, png, npz]
 
@@ -134,7 +142,8 @@ def read_records(path: Path) -> FidelityRecords:
     with np.load(path) as data:
         points = [Point(**p) for p in json.loads(str(data["points"]))]
         outcomes = {k.removeprefix("outcome_"): data[k].astype(np.float64) for k in data.files if k.startswith("outcome_")}
-        return FidelityRecords(str(data["variant"]), points, data["achieved"].astype(np.float64), outcomes)
+        use = json.loads(str(data["condition_use"])) if "condition_use" in data.files else {}
+        return FidelityRecords(str(data["variant"]), points, data["achieved"].astype(np.float64), outcomes, use)
 
 
 def scenes_in(path: Path) -> int:
@@ -143,3 +152,42 @@ def scenes_in(path: Path) -> int:
         return 0
     with np.load(path) as data:
         return int(data["achieved"].shape[1])
+
+
+def comparison_table(reports: dict[str, FidelityRecords], t_init: float) -> str:
+    """Several models side by side at one t_init: each reward's slope [95 % CI] per model (a column per
+    report), and the mean slope over the rewards every model swept."""
+    slopes = {name: {c.reward: c for c in calibrations(records) if c.t_init == t_init}
+              for name, records in reports.items()}  # fmt: skip
+    rewards = [r for r in dict.fromkeys(r for per in slopes.values() for r in per) if all(r in per for per in slopes.values())]
+    lines = [f"**Conditioning fidelity: slope of achieved on requested [95 % CI], t_init = {t_init:g}**", "",
+             "| reward | " + " | ".join(slopes) + " |", "|---" * (len(slopes) + 1) + "|"]  # fmt: skip
+    for reward in rewards:
+        cells = [f"{per[reward].slope:.3f} [{per[reward].slope_ci[0]:.3f}, {per[reward].slope_ci[1]:.3f}]"
+                 for per in slopes.values()]  # fmt: skip
+        lines.append(f"| {reward} | " + " | ".join(cells) + " |")
+    means = [np.nanmean([per[r].slope for r in rewards]) for per in slopes.values()]
+    lines.append("| mean | " + " | ".join(f"{m:.3f}" for m in means) + " |")
+    gains = [records.condition_use.get("condition_gain") for records in reports.values()]
+    if any(g is not None for g in gains):
+        cells = ["-" if g is None else f"{100 * g:.1f} %" for g in gains]
+        lines.append("| flow loss explained by r | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str]) -> None:
+    """python -m flowr2a.reports.conditioning <out.md> <t_init> <a.npz> <b.npz> ...: the models side by side."""
+    if len(argv) < 3:
+        raise SystemExit("usage: python -m flowr2a.reports.conditioning <out.md> <t_init> <report.npz> ...")
+    out, t_init, paths = Path(argv[0]), float(argv[1]), [Path(p) for p in argv[2:]]
+    missing = [str(p) for p in paths if not p.is_file()]
+    if missing:
+        raise SystemExit(f"no such report: {missing}")
+    out.write_text(comparison_table({p.stem: read_records(p) for p in paths}, t_init))
+    print(out)
+
+
+if __name__ == "__main__":
+    import sys
+
+    main(sys.argv[1:])
