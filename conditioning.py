@@ -49,7 +49,8 @@ def main(cfg: DictConfig) -> None:
         data.scene_pool,
     )  # fmt: skip
     data.scene_pool.close()
-    about = f"checkpoint {cfg.checkpoint}; CFG scale {sampling.cfg_scale:g}, K = {sampling.num_steps}"
+    about = (f"checkpoint {cfg.checkpoint}; CFG scale {sampling.cfg_scale:g}, K = {sampling.num_steps}; the other "
+             f"rewards {'at r_high' if conditioning.others == 'r_high' else 'null (the swept reward alone)'}")  # fmt: skip
     for path in write_report(records, directory, name, about):
         print(path)
 

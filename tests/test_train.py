@@ -120,6 +120,7 @@ def test_evaluate_reuses_the_checkpoint_with_other_inference_knobs(tiny_run, tmp
     assert math.isfinite(metrics["selected@all/pdms"])
     wrong = run_script("evaluate.py", *base, "reward=score_only", f"hydra.run.dir={tmp_path / 'wrong'}")
     assert wrong.returncode != 0 and "was trained with reward=" in wrong.stderr
+    assert "(reward.name: 'per_timestep' in the checkpoint, 'score_only' here)" in wrong.stderr
     other_vocab = run_script(
         "evaluate.py", *base, "vocab.size=300", f"hydra.run.dir={tmp_path / 'wrong_vocab'}"
     )

@@ -77,12 +77,27 @@ def load_checkpoint(cfg: DictConfig):
     for key in ("reward", "features", "vocab") if kind == "flowr2a" else ("features", "vocab"):
         trained, given = module.hparams[key], plain(cfg, key)
         if trained != given:
+            where, was, now = _first_difference(trained, given, key)
             raise ValueError(
                 f"checkpoint {path} was trained with {key}={_short(trained)}, this command gives "
-                f"{key}={_short(given)}; pass the checkpoint's {key} config"
+                f"{key}={_short(given)} ({where}: {was!r} in the checkpoint, {now!r} here); pass the "
+                f"checkpoint's {key} config"
             )
     return module
 
 
 def _short(node: dict) -> str:
     return repr(node.get("name", node))[:120]
+
+
+def _first_difference(a, b, path: str):
+    """The first dotted path where two plain configs differ, and the value each holds there."""
+    if isinstance(a, dict) and isinstance(b, dict):
+        for k in list(a) + [k for k in b if k not in a]:
+            if a.get(k) != b.get(k):
+                return _first_difference(a.get(k), b.get(k), f"{path}.{k}")
+    if isinstance(a, list) and isinstance(b, list) and len(a) == len(b):
+        for i, (x, y) in enumerate(zip(a, b)):
+            if x != y:
+                return _first_difference(x, y, f"{path}.{i}")
+    return path, a, b

@@ -65,6 +65,13 @@ class ConditioningConfig:
     proposals: int = 4  # per scene, requested value and t_init
     t_init: tuple[float, ...] = (0.0, 0.7)  # 0: from pure noise (the condition alone); 0.7: anchored
     rewards: tuple[str, ...] = ()  # the rewards swept; empty: every reward of the variant
+    # What the other rewards ask meanwhile: "r_high" (the guided subset at its targets: the swept value in
+    # the company inference gives it, where a bad value contradicts the high target score) or "alone" (the
+    # swept reward alone: how well the decoder follows that one condition by itself).
+    others: str = "r_high"
+    # The flow loss's 1 - t clip when the report measures how much of it the condition explains: one value
+    # for every model, so that models trained with other clips compare (0.05: the paper's).
+    loss_min_denominator: float = 0.05
     continuous: tuple[float, ...] = (0.0, 0.2, 0.4, 0.6, 0.8, 1.0)  # requested scores
     arrays: dict[str, ArraySweep] = field(
         default_factory=lambda: {
@@ -81,6 +88,8 @@ class ConditioningConfig:
                 raise ValueError(f"conditioning.{key}={getattr(self, key)} must be >= 1")
         if not self.t_init or not all(0.0 <= t < 1.0 for t in self.t_init):
             raise ValueError(f"conditioning.t_init={list(self.t_init)} must be a non-empty list of values in [0, 1)")
+        if self.others not in ("r_high", "alone"):
+            raise ValueError(f"conditioning.others={self.others!r}; allowed: 'r_high', 'alone'")
         if not self.continuous or not all(0.0 <= v <= 1.0 for v in self.continuous):
             raise ValueError(f"conditioning.continuous={list(self.continuous)} must be values in [0, 1]")
         arrays = {name: sweep if isinstance(sweep, ArraySweep) else ArraySweep(sweep["profile"], tuple(sweep["values"]))
@@ -169,17 +178,19 @@ class FidelityRecords:
 
 @torch.no_grad()
 def propose_points(
-    model: FlowR2A, features, points: list[Point], values: list, sampling: SamplingConfig, generator: torch.Generator
+    model: FlowR2A, features, points: list[Point], values: list, sampling: SamplingConfig, generator: torch.Generator,
+    others: str = "r_high",
 ) -> torch.Tensor:
     """Proposals (B, P, N, 8, 3) of every point in one guided sampling call: the points' conditions and
-    t_init side by side on the proposal axis (B, P * N)."""
+    t_init side by side on the proposal axis (B, P * N); `others` as in ConditioningConfig."""
     batch, n = features.anchor.shape[0], sampling.num_proposals
+    guided = sampling.guided_rewards if others == "r_high" else ()
     highs, nulls, t_inits = [], [], []
     for point, value in zip(points, values):
         target_score, _ = sampling.draw_controls(batch, generator)  # (B, N) the r_high score, as in inference
         requested = {point.reward: torch.as_tensor(value, dtype=torch.float32)}
         high, null = model.guidance_conditions(
-            target_score.to(features.anchor.device), sampling.guided_rewards, requested
+            target_score.to(features.anchor.device), guided, requested
         )  # (B, N, C) each
         highs.append(high)
         nulls.append(null)
@@ -217,6 +228,7 @@ def measure_fidelity(
     points, values = sweep_points(model.variant, cfg, scorer)
     sampling = replace(sampling, num_proposals=cfg.proposals)
     generator = torch.Generator().manual_seed(seed)
+    torch.manual_seed(seed)  # the loader's (a, r) draws, which the explained-loss figure reads
     model.eval()
     achieved, outcomes, use = [], {k: [] for k in OUTCOMES}, []
     num_batches = -(-min(cfg.num_scenes, len(dataset)) // cfg.batch_size)
@@ -224,9 +236,11 @@ def measure_fidelity(
     for batch in tqdm(loader, total=num_batches, desc=f"fidelity {len(points)} points", unit="batch"):
         keep = min(cfg.batch_size, cfg.num_scenes - len(achieved))
         features = model.encode_scene(batch)
-        losses = model.condition_use(features, batch, torch.Generator().manual_seed(len(use)))
+        generator_use = torch.Generator().manual_seed(len(use))
+        losses = model.condition_use(features, batch, generator_use, cfg.loss_min_denominator)
         use.append({k: float(v) for k, v in losses.items() if k != "condition_gain"})
-        proposals = propose_points(model, features, points, values, sampling, generator).double().cpu().numpy()
+        proposals = propose_points(model, features, points, values, sampling, generator, cfg.others)
+        proposals = proposals.double().cpu().numpy()  # (B, P, N, 8, 3)
         scenes = [dataset.split.scene(i) for i in batch["scene_index"][:keep].tolist()]
         rewards = [p.reward for p in points]
         for scene_achieved, scene_outcomes in pool.map(

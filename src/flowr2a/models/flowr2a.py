@@ -92,25 +92,32 @@ class FlowR2A(nn.Module):
         return self._flow_loss(features, x, self.reward_encoder(rewards, drop), t, torch.randn_like(x))
 
     def condition_use(
-        self, features: SceneFeatures, batch: dict[str, Tensor], generator: torch.Generator
+        self,
+        features: SceneFeatures,
+        batch: dict[str, Tensor],
+        generator: torch.Generator,
+        min_denominator: float | None = None,
     ) -> dict[str, Tensor]:
         """How much the decoder uses its condition: the flow loss of the (a, r) draw given every reward and
         given none (all null), at the same path points (drawn from `generator`, so that measuring leaves the
-        global random stream, and so training, unchanged). A decoder that ignores r scores them equal."""
+        global random stream, and so training, unchanged). A decoder that ignores r scores them equal.
+        `min_denominator`: the loss's 1 - t clip (default: the model's own), fixed to compare models."""
         x = self.cfg.codec.encode(batch["decoder/trajectory"])  # (B, n, 8, 4)
         rewards = {name: batch[f"decoder/{name}"] for name in self.reward_encoder.names}
         t = torch.rand(x.shape[:2], generator=generator, device=generator.device).to(x.device)  # (B, n)
         eps = torch.randn(x.shape, generator=generator, device=generator.device).to(x.device)
         given = torch.zeros((*x.shape[:2], len(self.reward_encoder.names)), dtype=torch.bool, device=x.device)
         losses = {
-            name: self._flow_loss(features, x, self.reward_encoder(rewards, mask), t, eps)
+            name: self._flow_loss(features, x, self.reward_encoder(rewards, mask), t, eps, min_denominator)
             for name, mask in (("flow_given_r", given), ("flow_null_r", ~given))
         }
         return {**losses, "condition_gain": 1 - losses["flow_given_r"] / losses["flow_null_r"]}
 
-    def _flow_loss(self, features: SceneFeatures, x: Tensor, cond: Tensor, t: Tensor, eps: Tensor) -> Tensor:
+    def _flow_loss(self, features: SceneFeatures, x: Tensor, cond: Tensor, t: Tensor, eps: Tensor,
+                   min_denominator: float | None = None) -> Tensor:  # fmt: skip
         x_pred = self.decoder(interpolate(x, eps, t), t, cond, features.context, features.agents)
-        return flow_loss(x_pred, x, eps, t, self.cfg.flow_min_denominator)
+        clip = self.cfg.flow_min_denominator if min_denominator is None else min_denominator
+        return flow_loss(x_pred, x, eps, t, clip)
 
     def score_trajectories(self, features: SceneFeatures, trajectories: Tensor) -> dict[str, Tensor]:
         """Selector predictions for (B, P, 8, 3) ego-frame trajectories."""

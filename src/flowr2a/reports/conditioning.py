@@ -94,7 +94,8 @@ def calibration_table(rows: list[Calibration], title: str) -> str:
 def condition_use_line(use: dict[str, float]) -> str:
     if not use:
         return ""
-    return (f"\nFlow loss of the same scenes' (a, r) draws given every reward {use['flow_given_r']:.4f}, given none "
+    return (f"\nFlow loss (1 - t clipped at conditioning.loss_min_denominator) of the same scenes' (a, r) draws "
+            f"given every reward {use['flow_given_r']:.4f}, given none "
             f"{use['flow_null_r']:.4f}: the condition explains {100 * use['condition_gain']:.1f} % of it.\n")  # fmt: skip
 
 
