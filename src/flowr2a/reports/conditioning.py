@@ -11,17 +11,21 @@ requested values: the comparison is paired), with a fixed seed.
 from __future__ import annotations
 
 import json
+import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from scipy import stats
 
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
 from flowr2a.evaluation.conditioning import FidelityRecords, Point
-from flowr2a.reports.figures import new_figure
 
 BOOTSTRAP_SEED = 0
 BOOTSTRAP_RESAMPLES = 999
+PANELS_PER_ROW = 5
 
 
 @dataclass(frozen=True)
@@ -103,7 +107,11 @@ def calibration_figure(rows: list[Calibration], path: Path, title: str) -> Path:
     """One panel per reward: achieved against requested, a line per t_init with its 95 % CI band, and the
     diagonal of perfect calibration."""
     rewards = list(dict.fromkeys(c.reward for c in rows))
-    figure, axes = new_figure(len(rewards), width=3.2)
+    columns = min(len(rewards), PANELS_PER_ROW)
+    figure = Figure(figsize=(3.2 * columns, 3.0 * math.ceil(len(rewards) / columns) + 0.4), dpi=130,
+                    layout="constrained")  # fmt: skip
+    FigureCanvasAgg(figure)
+    axes = [figure.add_subplot(math.ceil(len(rewards) / columns), columns, i + 1) for i in range(len(rewards))]
     for ax, reward in zip(axes, rewards):
         for c in (c for c in rows if c.reward == reward):
             low, high = np.array(c.achieved_ci).T
