@@ -9,6 +9,7 @@ import shutil
 import sys
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from flowr2a.reports.grid_points import grid_configs, grid_points, sweep_params
@@ -205,3 +206,16 @@ def test_grid_points_equal_a_composition_of_their_own_command_line(grid):
         assert point.training_fingerprint == training_fingerprint(alone)
         cfg.seed = 1
         assert run_fingerprint(cfg) == point.run_fingerprint
+
+
+def test_bev_panels_are_cropped_to_the_proposals_and_the_ego():
+    from flowr2a.reports.qualitative import CROP_MARGIN, CROP_MIN_HALF, crop_box
+
+    forward = np.array([[0.0, 10.0, 30.0], [0.0, 12.0, 28.0]])  # page y of two proposals (forward, m)
+    lateral = np.array([[0.0, -1.0, -3.0], [0.0, 1.0, 2.0]])  # page x (left +)
+    (x_low, x_high), (y_low, y_high) = crop_box(lateral, forward)
+    assert y_low == pytest.approx(-CROP_MARGIN) and y_high == pytest.approx(30.0 + CROP_MARGIN)
+    assert x_high - x_low == pytest.approx(y_high - y_low)  # square, centred on the lateral span
+    assert (x_low + x_high) / 2 == pytest.approx(-0.5)
+    (x_low, x_high), (y_low, y_high) = crop_box(np.zeros((1, 3)), np.array([[0.0, 0.5, 1.0]]))  # standing still
+    assert x_high - x_low == pytest.approx(2 * CROP_MIN_HALF) and y_low < 0 < 1.0 < y_high

@@ -45,12 +45,31 @@ def proposals_of(module, data, sampling, split: str, scene_indices: list[int], s
     return out
 
 
+CROP_MARGIN = 4.0  # m around the proposals and the ego
+CROP_MIN_HALF = 8.0  # m: the smallest half-width of a panel, so that a tight bundle keeps its context
+MAP_EXTENT = 40.0  # m of map and agents drawn around the ego before the crop
+
+
 def draw_panel(ax, scene, poses, pdms, picked: int, title: str) -> None:
-    draw_scene(scene, ax, trajectories=poses, values=pdms, metric_name="PDMS", extent=40.0, title=title)
+    """The scene, its proposals coloured by PDMS and the selected one in blue, cropped to the proposals:
+    at ±40 m 64 proposals are a few pixels and every panel of a grid looks the same."""
+    draw_scene(scene, ax, trajectories=poses, values=pdms, metric_name="PDMS", extent=MAP_EXTENT, title=title)
     ax.plot(-poses[picked, :, 1], poses[picked, :, 0], color="blue", lw=2.0, zorder=20)  # the selected one
+    x_limits, y_limits = crop_box(-poses[..., 1], poses[..., 0])  # page x: -y (left +), page y: x, ego at 0
+    ax.set_xlim(*x_limits)
+    ax.set_ylim(*y_limits)
     legend = ax.get_legend()
     if legend is not None:
         legend.remove()
+
+
+def crop_box(page_x: np.ndarray, page_y: np.ndarray) -> tuple[tuple[float, float], tuple[float, float]]:
+    """A square (x limits, y limits) holding every point and the ego (0, 0) with CROP_MARGIN, of half-width
+    at least CROP_MIN_HALF (square, so that panels of a grid share one shape and one scale per panel)."""
+    spans = [(min(0.0, float(np.min(v))) - CROP_MARGIN, max(0.0, float(np.max(v))) + CROP_MARGIN)
+             for v in (page_x, page_y)]  # fmt: skip
+    half = max(CROP_MIN_HALF, *((high - low) / 2 for low, high in spans))
+    return tuple(((low + high) / 2 - half, (low + high) / 2 + half) for low, high in spans)
 
 
 def qualitative_grid(records: dict[str, dict], scene_indices: list[int], path: Path) -> Path:
