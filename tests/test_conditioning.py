@@ -17,11 +17,10 @@ from flowr2a.evaluation.conditioning import (
     requested_array,
     sweep_points,
 )
-from flowr2a.sim.config import ScorerConfig
 from flowr2a.models.reward_encoder import RewardVariant
 from flowr2a.reports.conditioning import calibrations, comparison_table, read_records
+from flowr2a.sim.config import ScorerConfig
 from flowr2a.training.planners import planner_module
-
 
 SIM = ScorerConfig()
 
@@ -48,7 +47,11 @@ def test_requested_arrays_are_the_arrays_the_simulator_labels():
     assert contact == pytest.approx(np.array(expected))
     assert requested_array(spec, ArraySweep("contact", (None,)), None, SIM) == pytest.approx(np.full(40, 1.5))
     area = requested_array(variant().spec("ego_area"), ArraySweep("flagged_from", (2.0,)), 2.0, SIM)
-    assert area.shape == (8, 2) and area[:, 0].tolist() == [0, 0, 0, 1, 1, 1, 1, 1] and (area[:, 1] == area[:, 0]).all()
+    assert (
+        area.shape == (8, 2)
+        and area[:, 0].tolist() == [0, 0, 0, 1, 1, 1, 1, 1]
+        and (area[:, 1] == area[:, 0]).all()
+    )
 
 
 def test_bad_sweeps_name_the_value():
@@ -70,7 +73,9 @@ def records_of(achieved_of, values=(0.0, 0.5, 1.0), scenes=40, proposals=3, seed
     points = [Point("nc", v, 0.0, f"{v:g}") for v in values]
     noise = rng.normal(size=(len(values), scenes, proposals))
     achieved = np.stack([achieved_of(v, noise[i]) for i, v in enumerate(values)])
-    return FidelityRecords("per_timestep", points, achieved, {"pdm_score": achieved.copy(), "ep": achieved.copy()})
+    return FidelityRecords(
+        "per_timestep", points, achieved, {"pdm_score": achieved.copy(), "ep": achieved.copy()}
+    )
 
 
 def test_a_decoder_that_follows_its_condition_has_slope_one_and_one_that_ignores_it_slope_zero():
@@ -124,11 +129,17 @@ def test_conditioning_report_of_the_tiny_run(tiny_run, tmp_path):
     assert records.condition_use["flow_given_r"] > 0 and records.condition_use["flow_null_r"] > 0
     table = (tmp_path / "per_timestep.md").read_text()
     assert "the condition explains" in table
-    assert table.count("\n| ") == 3 + 1 and "| ttc_time | 0 | from 0.5 s -> " in table  # header + a row per reward
+    assert (
+        table.count("\n| ") == 3 + 1 and "| ttc_time | 0 | from 0.5 s -> " in table
+    )  # header + a row per reward
     assert (tmp_path / "per_timestep.png").stat().st_size > 10_000
     before = (tmp_path / "per_timestep.npz").read_bytes()
-    fewer = run_script("conditioning.py", *base, "conditioning.num_scenes=2", f"hydra.run.dir={tmp_path / 'r2'}")
+    fewer = run_script(
+        "conditioning.py", *base, "conditioning.num_scenes=2", f"hydra.run.dir={tmp_path / 'r2'}"
+    )
     assert fewer.returncode != 0 and "holds 4 scenes" in fewer.stderr
     assert (tmp_path / "per_timestep.npz").read_bytes() == before  # nothing replaced
-    bad = run_script("conditioning.py", *base, "conditioning.rewards=[dac]", f"hydra.run.dir={tmp_path / 'r3'}")
+    bad = run_script(
+        "conditioning.py", *base, "conditioning.rewards=[dac]", f"hydra.run.dir={tmp_path / 'r3'}"
+    )
     assert bad.returncode != 0 and "not in reward variant 'per_timestep'" in bad.stderr

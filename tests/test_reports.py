@@ -19,8 +19,9 @@ from flowr2a.tracking.run_store import RunStore
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
-import report  # noqa: E402
 from conftest import composed  # noqa: E402
+
+import report  # noqa: E402
 
 SCORES = (
     "pdms",
@@ -217,5 +218,7 @@ def test_bev_panels_are_cropped_to_the_proposals_and_the_ego():
     assert y_low == pytest.approx(-CROP_MARGIN) and y_high == pytest.approx(30.0 + CROP_MARGIN)
     assert x_high - x_low == pytest.approx(y_high - y_low)  # square, centred on the lateral span
     assert (x_low + x_high) / 2 == pytest.approx(-0.5)
-    (x_low, x_high), (y_low, y_high) = crop_box(np.zeros((1, 3)), np.array([[0.0, 0.5, 1.0]]))  # standing still
+    (x_low, x_high), (y_low, y_high) = crop_box(
+        np.zeros((1, 3)), np.array([[0.0, 0.5, 1.0]])
+    )  # standing still
     assert x_high - x_low == pytest.approx(2 * CROP_MIN_HALF) and y_low < 0 < 1.0 < y_high

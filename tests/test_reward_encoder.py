@@ -4,8 +4,8 @@ from pathlib import Path
 import pytest
 import torch
 import yaml
-
 from conftest import composed
+
 from flowr2a.config_utils import from_dict, plain
 from flowr2a.models.reward_encoder import RewardEncoder, RewardEncoderConfig, RewardSpec, RewardVariant
 from flowr2a.training.planners import planner_module
@@ -191,7 +191,9 @@ def test_a_bad_guidance_target_names_the_value_and_what_is_allowed():
         RewardSpec(name="ttc_time", kind="array", shape=(40,), target="best")
     with pytest.raises(ValueError, match="target=True"):
         RewardSpec(name="hc", kind="discrete", num_classes=2, target=True)
-    assert RewardSpec(name="nc", kind="discrete", num_classes=3, target=1).target == 1.0  # one spec, one fingerprint
+    assert (
+        RewardSpec(name="nc", kind="discrete", num_classes=3, target=1).target == 1.0
+    )  # one spec, one fingerprint
     with pytest.raises(ValueError, match=r"guided=\['hc'\] names \['hc'\], not in reward variant 'x'"):
         RewardVariant.from_dict({"name": "x", "specs": [{"name": "nc", "kind": "discrete", "num_classes": 3}],
                                  "guided": ["hc"]})  # fmt: skip

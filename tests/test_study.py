@@ -95,3 +95,7 @@ def test_points_evaluated_in_one_pass_equal_their_own_evaluations(tiny_run):
         assert point.metrics == alone and point.seconds > 0
     assert together[0].metrics != together[1].metrics
     assert json.dumps(together[0].metrics)  # plain floats, as a record stores them
+    scenes = together[1].scene_metrics  # one column per metric, the scenes in split order
+    assert scenes["scene_index"].tolist() == list(range(len(data.datasets["test"])))
+    for key in ("selected@all/pdms", "oracle/pdms", "anchor/pdms"):
+        assert scenes[key].shape == (4,) and float(scenes[key].mean()) == pytest.approx(together[1].metrics[key])

@@ -8,6 +8,7 @@ import json
 import math
 import sys
 
+import numpy as np
 import pytest
 import torch
 from conftest import ROOT, TINY_RUN, composed, run_script
@@ -59,6 +60,9 @@ def test_tiny_end_to_end_run_writes_finite_metrics(tiny_run):
     for component in ("perception", "reward_encoder", "denoising", "selector"):  # Table 7, per scene
         assert 0 < metrics[f"latency/{component}_ms"] < metrics["latency/total_ms"], component
     assert record["config"]["sigma"] == 0.05
+    with np.load(tiny_run.run_dir / record["scene_metrics"]) as scenes:  # per-scene metrics beside the record
+        assert scenes["scene_index"].tolist() == [0, 1, 2, 3]
+        assert float(scenes["selected@all/pdms"].mean()) == pytest.approx(metrics["selected@all/pdms"], abs=1e-6)
     (log,) = (tiny_run.run_dir / "logs").glob("**/metrics.csv")  # stage 1's condition use, per validation
     rows = [row for row in csv.DictReader(log.open()) if row.get("val/decoder/condition_gain")]
     given, null = float(rows[0]["val/decoder/flow_given_r"]), float(rows[0]["val/decoder/flow_null_r"])

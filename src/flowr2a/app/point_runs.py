@@ -123,7 +123,7 @@ def _evaluate(points, configs, fingerprints, pending, source: dict, checkpoint: 
             )  # fmt: skip
             for s, point in zip(slots, evaluated):
                 records[s].update(evaluation_seconds=point.seconds)
-                records[s].finish(point.metrics)
+                records[s].finish(point.metrics, point.scene_metrics)
     except BaseException as error:
         for record in records:
             if record.data["status"] == "running":

@@ -20,7 +20,7 @@ from omegaconf import DictConfig
 from flowr2a.app.build import build, load_trained, logger_for
 from flowr2a.config_utils import plain
 from flowr2a.data.store_files import exclusive
-from flowr2a.evaluation.evaluate import evaluate_planner, results_table
+from flowr2a.evaluation.evaluate import EvaluationPoint, evaluate_points, results_table
 from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
 from flowr2a.tracking.run_record import RunRecord
 from flowr2a.tracking.run_store import RunStore
@@ -122,13 +122,13 @@ def run_tracked(cfg: DictConfig, run_dir: Path, overrides: list[str], callbacks=
             data.prepare_data()
         module = train_or_reuse(cfg, module, data, record, callbacks)
         start = time.perf_counter()
-        metrics = evaluate_planner(
-            module.model, data.datasets[evaluation.split], sampling, evaluation, job.sim, int(cfg.seed),
-            data.scene_pool,
-        )  # fmt: skip
+        point = EvaluationPoint(sampling, evaluation)
+        evaluate_points(
+            module.model, data.datasets[evaluation.split], [point], job.sim, int(cfg.seed), data.scene_pool
+        )
         record.update(evaluation_seconds=time.perf_counter() - start)
-        print(results_table(metrics, planner_kind(cfg)))
-        record.finish(metrics)
+        print(results_table(point.metrics, planner_kind(cfg)))
+        record.finish(point.metrics, point.scene_metrics)
     except BaseException as error:
         record.fail(error, "pruned" if type(error).__name__ == "TrialPruned" else "failed")
         raise

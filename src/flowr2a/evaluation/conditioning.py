@@ -25,8 +25,8 @@ import numpy as np
 import torch
 from tqdm import tqdm
 
-from flowr2a.data.dataset import DenseRewardDataset
 from flowr2a.data.config import SPLITS
+from flowr2a.data.dataset import DenseRewardDataset
 from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.flowr2a import FlowR2A
 from flowr2a.models.reward_encoder import RewardSpec, RewardVariant
@@ -87,7 +87,9 @@ class ConditioningConfig:
             if getattr(self, key) < 1:
                 raise ValueError(f"conditioning.{key}={getattr(self, key)} must be >= 1")
         if not self.t_init or not all(0.0 <= t < 1.0 for t in self.t_init):
-            raise ValueError(f"conditioning.t_init={list(self.t_init)} must be a non-empty list of values in [0, 1)")
+            raise ValueError(
+                f"conditioning.t_init={list(self.t_init)} must be a non-empty list of values in [0, 1)"
+            )
         if self.others not in ("r_high", "alone"):
             raise ValueError(f"conditioning.others={self.others!r}; allowed: 'r_high', 'alone'")
         if not self.continuous or not all(0.0 <= v <= 1.0 for v in self.continuous):
@@ -106,7 +108,9 @@ class ConditioningConfig:
             )
         missing = [n for n in names if variant.spec(n).kind == "array" and n not in self.arrays]
         if missing:
-            raise ValueError(f"conditioning.arrays has no requested values for {missing}; give them in its units")
+            raise ValueError(
+                f"conditioning.arrays has no requested values for {missing}; give them in its units"
+            )
         return tuple(names)
 
 
@@ -118,7 +122,9 @@ class Point:
     label: str  # how the requested value reads: "0.5", "contact 2 s", "none"
 
 
-def requested_array(spec: RewardSpec, sweep: ArraySweep, value: float | None, scorer: ScorerConfig) -> np.ndarray:
+def requested_array(
+    spec: RewardSpec, sweep: ArraySweep, value: float | None, scorer: ScorerConfig
+) -> np.ndarray:
     """One requested array (spec.shape) of an ArraySweep value, on the simulator's time grid."""
     if sweep.profile == "constant":
         return np.full(spec.shape, 0.0 if value is None else float(value))
@@ -150,7 +156,11 @@ def sweep_requests(variant: RewardVariant, cfg: ConditioningConfig, scorer: Scor
             sweep = cfg.arrays[name]
             for value in sweep.values:
                 array = requested_array(spec, sweep, value, scorer)
-                label = "none" if value is None else (f"{value:g}" if sweep.profile == "constant" else f"from {value:g} s")
+                label = (
+                    "none"
+                    if value is None
+                    else (f"{value:g}" if sweep.profile == "constant" else f"from {value:g} s")
+                )
                 out.append((name, array, float(array.mean()), label))
     return out
 
@@ -178,7 +188,12 @@ class FidelityRecords:
 
 @torch.no_grad()
 def propose_points(
-    model: FlowR2A, features, points: list[Point], values: list, sampling: SamplingConfig, generator: torch.Generator,
+    model: FlowR2A,
+    features,
+    points: list[Point],
+    values: list,
+    sampling: SamplingConfig,
+    generator: torch.Generator,
     others: str = "r_high",
 ) -> torch.Tensor:
     """Proposals (B, P, N, 8, 3) of every point in one guided sampling call: the points' conditions and

@@ -45,6 +45,9 @@ class EvaluationPoint:
         None  # a baseline's `model` node with its inference_* keys (apply_inference_knobs)
     )
     metrics: dict[str, float] = field(default_factory=dict)
+    # Per scene of the split (S,), the same metrics and the anchor's, with `scene_index`: what paired
+    # statistics over scenes read (one column per metric, float32; `scene_index` int32).
+    scene_metrics: dict[str, np.ndarray] = field(default_factory=dict)
     seconds: float = 0.0  # this point's share of the pass: its proposals, scoring and latency
 
 
@@ -97,6 +100,7 @@ def evaluate_points(
     model.eval()
     records: list[list[dict]] = [[] for _ in points]
     anchors: list[dict] = []
+    scene_index: list[int] = []
     loader = dataset.loader(batch_size.pop(), shuffle=False)
     for batch in tqdm(loader, desc=f"evaluate {len(points)} point(s)", unit="batch"):
         start = time.perf_counter()
@@ -112,6 +116,7 @@ def evaluate_points(
             scores.append(s.double().cpu().numpy())
             point.seconds += shared + time.perf_counter() - start
         start = time.perf_counter()
+        scene_index += batch["scene_index"].tolist()
         scenes = [dataset.split.scene(i) for i in batch["scene_index"].tolist()]
         anchor = features.anchor.double().cpu().numpy()  # (B, 8, 3)
         per_scene = pool.map(
@@ -131,8 +136,14 @@ def evaluate_points(
         for point in points:
             point.seconds += scoring
     anchor_means = {f"anchor/{k}": v for k, v in mean_over_scenes(anchors).items()}
+    anchor_columns = {f"anchor/{k}": v for k, v in per_scene_columns(anchors).items()}
     for point, point_records in zip(points, records):
         point.metrics = {**mean_over_scenes(point_records), **anchor_means, "scenes": float(len(anchors))}
+        point.scene_metrics = {
+            **per_scene_columns(point_records),
+            **anchor_columns,
+            "scene_index": np.asarray(scene_index, np.int32),
+        }
         if point.evaluation.latency_scenes:
             start = time.perf_counter()
             if apply_knobs is not None:
@@ -142,6 +153,12 @@ def evaluate_points(
             point.metrics["latency/torch_threads"] = float(torch.get_num_threads())
             point.seconds += time.perf_counter() - start
     return points
+
+
+def per_scene_columns(records: list[dict[str, float]]) -> dict[str, np.ndarray]:
+    """Scene records -> one float32 column (S,) per metric (keys checked as `mean_over_scenes` does)."""
+    mean_over_scenes(records)  # the same keys in every scene
+    return {k: np.asarray([r[k] for r in records], dtype=np.float32) for k in sorted(records[0])}
 
 
 def scene_records(scene, anchor, proposals, selector_scores, cfgs, scorer: ScorerConfig):

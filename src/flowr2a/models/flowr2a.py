@@ -125,7 +125,10 @@ class FlowR2A(nn.Module):
 
     # ----------------------------------------------------------------------------------- inference
     def guided_rewards(
-        self, target_score: Tensor, guided: tuple[str, ...], requested: Mapping[str, float | Tensor] | None = None
+        self,
+        target_score: Tensor,
+        guided: tuple[str, ...],
+        requested: Mapping[str, float | Tensor] | None = None,
     ) -> tuple[dict[str, Tensor], Tensor]:
         """r_high for (B, N) proposals and the null mask that keeps only the `guided` rewards: each guided
         reward asks for its spec's target (a "sampled" one for the (B, N) target scores); the others are
@@ -142,7 +145,8 @@ class FlowR2A(nn.Module):
         for spec in self.variant.specs:
             full = (*target_score.shape, *spec.shape)
             if spec.name not in requested and spec.target == SAMPLED:
-                values[spec.name] = target_score.reshape(*target_score.shape, *[1] * len(spec.shape)).expand(full)
+                score = target_score.reshape(*target_score.shape, *[1] * len(spec.shape))  # (B, N, 1...)
+                values[spec.name] = score.expand(full)
             else:
                 fill = requested.get(spec.name, 0.0 if spec.target is None else spec.target)
                 fill = torch.as_tensor(fill, dtype=torch.float32, device=target_score.device)
@@ -151,7 +155,10 @@ class FlowR2A(nn.Module):
         return values, self.reward_encoder.null_mask_for(keep, target_score.shape).to(target_score.device)
 
     def guidance_conditions(
-        self, target_score: Tensor, guided: tuple[str, ...], requested: Mapping[str, float | Tensor] | None = None
+        self,
+        target_score: Tensor,
+        guided: tuple[str, ...],
+        requested: Mapping[str, float | Tensor] | None = None,
     ) -> tuple[Tensor, Tensor]:
         """The reward encoder's r_high and null conditions (B, N, C) each, for (B, N) target scores."""
         rewards, keep_mask = self.guided_rewards(target_score, guided, requested)
@@ -175,7 +182,9 @@ class FlowR2A(nn.Module):
         )
         return self.cfg.codec.decode(z)  # (B, N, 8, 3)
 
-    def selection_scores(self, features: SceneFeatures, proposals: Tensor, weights: dict[str, float]) -> Tensor:
+    def selection_scores(
+        self, features: SceneFeatures, proposals: Tensor, weights: dict[str, float]
+    ) -> Tensor:
         """The selector's final score (B, N) of each proposal under the aggregation `weights` (the pick is
         its argmax); the weights are an inference knob (`sampling.score_weights`), not part of the model."""
         return final_score(self.score_trajectories(features, proposals), weights)

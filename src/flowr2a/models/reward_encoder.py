@@ -6,9 +6,10 @@
 
 Which rewards exist is data, not code: a `RewardVariant` (conf/reward/*.yaml) lists `RewardSpec`s and the
 encoder builds one embedder and one null token per spec. Guidance is data too: each spec declares the value
-r_high asks for (its `target`) and the variant lists the rewards r_high guides by default (`guided`). The training loop owns the randomness: it draws
-`sample_drop_mask` (classifier-free-guidance dropout) and calls `add_noise` (continuous-reward noise
-augmentation, training only) before `forward`; inference builds masks with `null_mask_for`.
+r_high asks of it (its `target`) and the variant lists the rewards r_high guides by default (`guided`).
+The training loop owns the randomness: it draws `sample_drop_mask` (classifier-free-guidance dropout) and
+calls `add_noise` (continuous-reward noise augmentation, training only) before `forward`; inference builds
+masks with `null_mask_for`.
 """
 
 from __future__ import annotations

@@ -16,10 +16,9 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from scipy import stats
-
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from scipy import stats
 
 from flowr2a.evaluation.conditioning import FidelityRecords, Point
 
@@ -111,7 +110,9 @@ def calibration_figure(rows: list[Calibration], path: Path, title: str) -> Path:
     figure = Figure(figsize=(3.2 * columns, 3.0 * math.ceil(len(rewards) / columns) + 0.4), dpi=130,
                     layout="constrained")  # fmt: skip
     FigureCanvasAgg(figure)
-    axes = [figure.add_subplot(math.ceil(len(rewards) / columns), columns, i + 1) for i in range(len(rewards))]
+    axes = [
+        figure.add_subplot(math.ceil(len(rewards) / columns), columns, i + 1) for i in range(len(rewards))
+    ]
     for ax, reward in zip(axes, rewards):
         for c in (c for c in rows if c.reward == reward):
             low, high = np.array(c.achieved_ci).T
@@ -150,9 +151,15 @@ def write_report(records: FidelityRecords, directory: Path, name: str, about: st
 def read_records(path: Path) -> FidelityRecords:
     with np.load(path) as data:
         points = [Point(**p) for p in json.loads(str(data["points"]))]
-        outcomes = {k.removeprefix("outcome_"): data[k].astype(np.float64) for k in data.files if k.startswith("outcome_")}
+        outcomes = {
+            k.removeprefix("outcome_"): data[k].astype(np.float64)
+            for k in data.files
+            if k.startswith("outcome_")
+        }
         use = json.loads(str(data["condition_use"])) if "condition_use" in data.files else {}
-        return FidelityRecords(str(data["variant"]), points, data["achieved"].astype(np.float64), outcomes, use)
+        return FidelityRecords(
+            str(data["variant"]), points, data["achieved"].astype(np.float64), outcomes, use
+        )
 
 
 def scenes_in(path: Path) -> int:
@@ -168,7 +175,11 @@ def comparison_table(reports: dict[str, FidelityRecords], t_init: float) -> str:
     report), and the mean slope over the rewards every model swept."""
     slopes = {name: {c.reward: c for c in calibrations(records) if c.t_init == t_init}
               for name, records in reports.items()}  # fmt: skip
-    rewards = [r for r in dict.fromkeys(r for per in slopes.values() for r in per) if all(r in per for per in slopes.values())]
+    rewards = [
+        r
+        for r in dict.fromkeys(r for per in slopes.values() for r in per)
+        if all(r in per for per in slopes.values())
+    ]
     lines = [f"**Conditioning fidelity: slope of achieved on requested [95 % CI], t_init = {t_init:g}**", "",
              "| reward | " + " | ".join(slopes) + " |", "|---" * (len(slopes) + 1) + "|"]  # fmt: skip
     for reward in rewards:

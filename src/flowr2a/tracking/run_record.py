@@ -12,6 +12,7 @@ the previous complete version.
 from __future__ import annotations
 
 import datetime as dt
+import io
 import json
 import os
 import socket
@@ -19,12 +20,14 @@ import sys
 import traceback
 from pathlib import Path
 
+import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
 from flowr2a.data.store_files import write_atomically
 from flowr2a.tracking.environment import git_state, library_versions
 
 RECORD_NAME = "run.json"
+SCENE_METRICS = "scene_metrics.npz"  # per-scene evaluation metrics beside run.json
 STATUSES = ("running", "done", "failed", "pruned")
 REPO = Path(__file__).resolve().parents[3]
 
@@ -76,7 +79,14 @@ class RunRecord:
         text = json.dumps(self.data, indent=2).encode()
         write_atomically(self.path, lambda f: f.write(text))
 
-    def finish(self, metrics: dict[str, float]) -> None:
+    def finish(self, metrics: dict[str, float], scene_metrics: dict[str, np.ndarray] | None = None) -> None:
+        """`done` with the metrics; `scene_metrics` (per-scene columns) go to SCENE_METRICS beside the
+        record first, so that a done record always has its per-scene file."""
+        if scene_metrics:
+            buffer = io.BytesIO()
+            np.savez_compressed(buffer, **scene_metrics)
+            write_atomically(self.path.parent / SCENE_METRICS, lambda f: f.write(buffer.getvalue()))
+            self.data["scene_metrics"] = SCENE_METRICS
         self.update(status="done", ended=utc_now(), metrics=metrics)
 
     def fail(self, error: BaseException, status: str = "failed") -> None:
