@@ -44,11 +44,13 @@ def main(cfg: DictConfig) -> None:
         )
     data.prepare_data()
     data.setup("test")
-    records = measure_fidelity(
-        module.model, data.datasets[conditioning.split], conditioning, sampling, job.sim, int(cfg.seed),
-        data.scene_pool,
-    )  # fmt: skip
-    data.scene_pool.close()
+    try:
+        records = measure_fidelity(
+            module.model, data.datasets[conditioning.split], conditioning, sampling, job.sim, int(cfg.seed),
+            data.scene_pool,
+        )  # fmt: skip
+    finally:
+        data.scene_pool.close()
     about = (f"checkpoint {cfg.checkpoint}; CFG scale {sampling.cfg_scale:g}, K = {sampling.num_steps}; the other "
              f"rewards {'at r_high' if conditioning.others == 'r_high' else 'null (the swept reward alone)'}")  # fmt: skip
     for path in write_report(records, directory, name, about):

@@ -26,11 +26,13 @@ def main(cfg: DictConfig) -> float:
     module = load_checkpoint(cfg)
     data.prepare_data()
     data.setup("test")
-    metrics = evaluate_planner(
-        module.model, data.datasets[evaluation.split], sampling, evaluation, job.sim, int(cfg.seed),
-        data.scene_pool,
-    )  # fmt: skip
-    data.scene_pool.close()
+    try:
+        metrics = evaluate_planner(
+            module.model, data.datasets[evaluation.split], sampling, evaluation, job.sim, int(cfg.seed),
+            data.scene_pool,
+        )  # fmt: skip
+    finally:
+        data.scene_pool.close()
     print(results_table(metrics, planner_kind(cfg)))
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     record = {"config": OmegaConf.to_container(cfg, resolve=True), "metrics": metrics}
