@@ -222,3 +222,31 @@ def test_bev_panels_are_cropped_to_the_proposals_and_the_ego():
         np.zeros((1, 3)), np.array([[0.0, 0.5, 1.0]])
     )  # standing still
     assert x_high - x_low == pytest.approx(2 * CROP_MIN_HALF) and y_low < 0 < 1.0 < y_high
+
+
+def test_cells_of_runs_with_per_scene_metrics_show_a_ci_over_seeds_and_scenes(tmp_path):
+    """Three seeds whose 50 scenes score 0.6 or 0.8 alternately (+ 0.01 x seed): the cell is their
+    mean with a CI around it; a run without the file keeps the mean ± std form."""
+    from flowr2a.reports.catalogue import TABLES
+    from flowr2a.reports.tables import markdown
+
+    spec = next(t for t in TABLES if t.grid == "table4" and t.name.startswith("table4a"))
+    for i, point in enumerate(grid_points("table4")):
+        write(tmp_path, f"r{i:02d}", point, "done", 0.70 + 0.01 * point.seed)
+        if dict(point.params)["cell"] != "reward_score_only":
+            pdms = np.where(np.arange(50) % 2 == 0, 0.6, 0.8) + 0.01 * point.seed
+            scenes = {f"selected@all/{m}": pdms for m in SCORES}
+            np.savez(tmp_path / f"r{i:02d}" / "scene_metrics.npz", scene_index=np.arange(50)[::-1], **scenes)
+            record = json.loads((tmp_path / f"r{i:02d}" / "run.json").read_text())
+            (tmp_path / f"r{i:02d}" / "run.json").write_text(
+                json.dumps(record | {"scene_metrics": "scene_metrics.npz"})
+            )
+    results = GridResults(RunStore(tmp_path), grid_points("table4"))
+    settings = {dict(s)["cell"]: s for s in results.settings()}
+    cell = results.cell(settings["reward_sub_rewards"], "selected@all/pdms", 100.0)
+    assert cell.scenes.shape == (3, 50) and cell.mean == pytest.approx(71.0)
+    low, high = cell.ci
+    assert low < 71.0 < high and high - low < 8.0
+    assert results.cell(settings["reward_score_only"], "selected@all/pdms", 100.0).ci is None
+    table = markdown(spec, results)
+    assert "71.0 ± 1.0" in table and f"71.0 [{low:.1f}, {high:.1f}]" in table and "95 % CI" in table

@@ -13,7 +13,10 @@ from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
 
+import numpy as np
+
 from flowr2a.reports.grid_points import Point
+from flowr2a.reports.statistics import seed_scene_ci
 from flowr2a.tracking.run_store import RunStore
 
 
@@ -21,6 +24,9 @@ from flowr2a.tracking.run_store import RunStore
 class Cell:
     values: tuple[float, ...]  # one per seed found
     expected: int  # seeds the grid asks for
+    # (seeds, scenes) per-scene values of the same seeds where every one of them stored its scene metrics
+    # (`scene_metrics.npz`), else None: what the 95 % CI resamples.
+    scenes: np.ndarray | None = None
 
     @property
     def missing(self) -> bool:
@@ -34,6 +40,11 @@ class Cell:
     def std(self) -> float:
         return statistics.stdev(self.values) if len(self.values) > 1 else 0.0
 
+    @property
+    def ci(self) -> tuple[float, float] | None:
+        """95 % CI over seeds and test scenes (`flowr2a.reports.statistics`); None without per-scene data."""
+        return None if self.scenes is None else seed_scene_ci(self.scenes)
+
 
 def metric_value(record: dict, metric: str) -> float | None:
     """A run's metric; `selected@k/...` of a planner with at most k proposals is its `selected@all/...` (the
@@ -46,6 +57,27 @@ def metric_value(record: dict, metric: str) -> float | None:
     if k.isdigit() and "proposals/count" in metrics and int(k) >= metrics["proposals/count"]:
         return metrics.get(f"selected@all/{name}")
     return None
+
+
+def scene_values(record: dict, metric: str) -> np.ndarray | None:
+    """A run's metric per test scene (S,) in scene order, from its `scene_metrics.npz`; None where the run
+    has none (runs from before it existed, cost metrics). `selected@k` as in `metric_value`."""
+    name = record.get("scene_metrics")
+    if not name or metric.startswith("cost/") or not (Path(record["dir"]) / name).is_file():
+        return None
+    with np.load(Path(record["dir"]) / name) as scenes:
+        key = metric
+        head, _, rest = metric.partition("/")
+        k = head.removeprefix("selected@")
+        if (
+            key not in scenes.files
+            and k.isdigit()
+            and int(k) >= record["metrics"].get("proposals/count", 1e9)
+        ):
+            key = f"selected@all/{rest}"
+        if key not in scenes.files:
+            return None
+        return scenes[key][np.argsort(scenes["scene_index"], kind="stable")].astype(np.float64)
 
 
 COSTS = ("cost/training_seconds", "cost/evaluation_seconds", "cost/parameters_m")
@@ -97,12 +129,16 @@ class GridResults:
 
     def cell(self, params: tuple, metric: str, scale: float = 1.0) -> Cell:
         points = [p for p in self.points if p.params == params]
-        values = tuple(
-            scale * value
+        found = [
+            (record, value)
             for p in points
             if (record := self.records[p]) is not None and (value := self.value(record, metric)) is not None
-        )
-        return Cell(values, len(points))
+        ]
+        per_scene = [scene_values(record, metric) for record, _ in found]
+        scenes = None
+        if found and all(v is not None for v in per_scene) and len({len(v) for v in per_scene}) == 1:
+            scenes = scale * np.stack(per_scene)  # (seeds, scenes)
+        return Cell(tuple(scale * value for _, value in found), len(points), scenes)
 
     def value(self, record: dict, metric: str) -> float | None:
         return (

@@ -1,6 +1,7 @@
-"""The paper's tables from grid results, in Markdown and LaTeX (booktabs), each cell the mean +- std over
-seeds (x 100 for scores, as the paper prints them), `(n/3)` where seeds are missing and `missing` where
-no run is found."""
+"""The paper's tables from grid results, in Markdown and LaTeX (booktabs), each cell the mean over seeds
+(x 100 for scores, as the paper prints them) with its 95 % CI over seeds and test scenes `[low, high]`
+where the runs stored per-scene metrics, else +- the std over seeds; `(n/3)` where seeds are missing and
+`missing` where no run is found."""
 
 from __future__ import annotations
 
@@ -31,11 +32,16 @@ class TableSpec:
 
 
 def format_cell(cell: Cell, digits: int, latex: bool = False) -> str:
+    """`mean [low, high]` (the 95 % CI over seeds and scenes) where the runs stored per-scene metrics, else
+    `mean ± std` over seeds."""
     if cell.missing:
         return r"\textit{missing}" if latex else "missing"
-    pm = r" \pm " if latex else " ± "
-    text = f"{cell.mean:.{digits}f}{pm}{cell.std:.{digits}f}"
-    text = f"${text}$" if latex else text
+    if (ci := cell.ci) is not None:
+        text = f"{cell.mean:.{digits}f} [{ci[0]:.{digits}f}, {ci[1]:.{digits}f}]"
+    else:
+        pm = r" \pm " if latex else " ± "
+        text = f"{cell.mean:.{digits}f}{pm}{cell.std:.{digits}f}"
+        text = f"${text}$" if latex else text
     if len(cell.values) < cell.expected:
         text += f" ({len(cell.values)}/{cell.expected})"
     return text
@@ -71,7 +77,13 @@ def markdown(spec: TableSpec, results: GridResults) -> str:
             + " | ".join(format_cell(c, digits_of(spec, i, j)) for j, c in enumerate(line))
             + " |"
         )
+    if any(c.scenes is not None for line in cells for c in line):
+        lines += ["", CI_NOTE]
     return "\n".join(lines) + "\n"
+
+
+CI_NOTE = ("`a [b, c]`: the mean over seeds and test scenes and its 95 % CI (bootstrap resampling the seeds "
+           "and the scenes); `a ± s`: the mean and std over seeds, for runs without per-scene metrics.")  # fmt: skip
 
 
 def latex(spec: TableSpec, results: GridResults) -> str:
