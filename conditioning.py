@@ -19,7 +19,7 @@ import hydra
 from hydra.utils import to_absolute_path
 from omegaconf import DictConfig
 
-from flowr2a.app.build import build_data, load_checkpoint
+from flowr2a.app.build import build_data, labeled_splits, load_checkpoint
 from flowr2a.config_utils import from_dict, plain
 from flowr2a.evaluation.conditioning import ConditioningConfig, measure_fidelity
 from flowr2a.reports.conditioning import scenes_in, write_report
@@ -42,15 +42,11 @@ def main(cfg: DictConfig) -> None:
             f"{directory / name}.* holds {existing} scenes; conditioning.num_scenes={conditioning.num_scenes} "
             "would replace it with fewer: give another report.name or at least as many scenes"
         )
-    data.prepare_data()
-    data.setup("test")
-    try:
+    with labeled_splits(data):
         records = measure_fidelity(
             module.model, data.datasets[conditioning.split], conditioning, sampling, job.sim, int(cfg.seed),
             data.scene_pool,
         )  # fmt: skip
-    finally:
-        data.scene_pool.close()
     about = (f"checkpoint {cfg.checkpoint}; CFG scale {sampling.cfg_scale:g}, K = {sampling.num_steps}; the other "
              f"rewards {'at r_high' if conditioning.others == 'r_high' else 'null (the swept reward alone)'}")  # fmt: skip
     for path in write_report(records, directory, name, about):

@@ -15,7 +15,7 @@ import hydra
 from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
-from flowr2a.app.build import build_data, load_checkpoint
+from flowr2a.app.build import build_data, labeled_splits, load_checkpoint
 from flowr2a.evaluation.evaluate import evaluate_planner, results_table
 from flowr2a.training.planners import planner_kind
 
@@ -24,15 +24,11 @@ from flowr2a.training.planners import planner_kind
 def main(cfg: DictConfig) -> float:
     job, data, sampling, evaluation = build_data(cfg)
     module = load_checkpoint(cfg)
-    data.prepare_data()
-    data.setup("test")
-    try:
+    with labeled_splits(data):
         metrics = evaluate_planner(
             module.model, data.datasets[evaluation.split], sampling, evaluation, job.sim, int(cfg.seed),
             data.scene_pool,
         )  # fmt: skip
-    finally:
-        data.scene_pool.close()
     print(results_table(metrics, planner_kind(cfg)))
     run_dir = Path(HydraConfig.get().runtime.output_dir)
     record = {"config": OmegaConf.to_container(cfg, resolve=True), "metrics": metrics}

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from contextlib import contextmanager
 from pathlib import Path
 
 import lightning as L
@@ -54,6 +55,18 @@ def logger_for(cfg: DictConfig, run_dir: Path):
     if kind == "tensorboard":
         return L.pytorch.loggers.TensorBoardLogger(run_dir, name="logs")
     raise ValueError(f"logger.kind={kind!r}; allowed: 'csv', 'tensorboard'")
+
+
+@contextmanager
+def labeled_splits(data: DenseRewardDataModule):
+    """The data module with every split labeled (labeling what is missing) and open; its scoring pool is
+    closed on the way out, whatever happens inside."""
+    data.prepare_data()
+    data.setup("test")
+    try:
+        yield data
+    finally:
+        data.scene_pool.close()
 
 
 def load_trained(module_class, checkpoint: Path, cfg: DictConfig):

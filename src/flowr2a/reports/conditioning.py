@@ -4,26 +4,22 @@ a slope / R² table), from `flowr2a.evaluation.conditioning` records, with 95 % 
 The slope is that of the achieved-versus-requested line through the mean over scenes and proposals at
 each requested value: 1 is perfect calibration (the units are the condition's), 0 a decoder that ignores
 the reward. R² is the share of the proposals' achieved-value variance that the requested value explains.
-Its CI and the slope's come from `scipy.stats.bootstrap` resampling scenes (each scene keeps all its
-requested values: the comparison is paired), with a fixed seed.
+The CIs of the slope and of each achieved mean resample scenes, each scene keeping all its requested
+values (paired; `flowr2a.reports.statistics.scene_ci`).
 """
 
 from __future__ import annotations
 
 import json
-import math
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from scipy import stats
 
 from flowr2a.evaluation.conditioning import FidelityRecords, Point
+from flowr2a.reports.figures import new_figure
+from flowr2a.reports.statistics import scene_ci
 
-BOOTSTRAP_SEED = 0
-BOOTSTRAP_RESAMPLES = 999
 PANELS_PER_ROW = 5
 
 
@@ -55,15 +51,9 @@ def calibrations(records: FidelityRecords) -> list[Calibration]:
 def _calibration(records: FidelityRecords, reward: str, t_init: float, rows: list[int]) -> Calibration:
     x = np.array([records.points[i].requested for i in rows])  # (V,)
     per_scene = records.achieved[rows].mean(axis=2).T  # (S, V): each scene's mean over its proposals
-    scenes = np.arange(per_scene.shape[0])
-    boot = lambda statistic: stats.bootstrap(
-        (scenes,), lambda idx: statistic(per_scene[idx]), vectorized=False, paired=True,
-        n_resamples=BOOTSTRAP_RESAMPLES, confidence_level=0.95, method="percentile",
-        random_state=np.random.default_rng(BOOTSTRAP_SEED),
-    ).confidence_interval  # fmt: skip
     slope_of = lambda table: float(np.polyfit(x, table.mean(axis=0), 1)[0]) if len(x) > 1 else float("nan")
     means = per_scene.mean(axis=0)
-    value_cis = [tuple(boot(lambda t, v=v: t[:, v].mean())) for v in range(len(x))]
+    value_cis = [scene_ci(per_scene, lambda t, v=v: t[:, v].mean()) for v in range(len(x))]
     proposals = records.achieved[rows]  # (V, S, N)
     requested = np.broadcast_to(x[:, None, None], proposals.shape)
     r2 = np.corrcoef(requested.ravel(), proposals.ravel())[0, 1] ** 2 if proposals.std() > 0 else 0.0
@@ -72,7 +62,7 @@ def _calibration(records: FidelityRecords, reward: str, t_init: float, rows: lis
         tuple(value_cis),
         tuple(records.outcomes["pdm_score"][rows].mean(axis=(1, 2)).tolist()),
         tuple(records.outcomes["ep"][rows].mean(axis=(1, 2)).tolist()),
-        slope_of(per_scene), tuple(boot(slope_of)) if len(x) > 1 else (float("nan"),) * 2, float(r2),
+        slope_of(per_scene), scene_ci(per_scene, slope_of) if len(x) > 1 else (float("nan"),) * 2, float(r2),
     )  # fmt: skip
 
 
@@ -106,13 +96,7 @@ def calibration_figure(rows: list[Calibration], path: Path, title: str) -> Path:
     """One panel per reward: achieved against requested, a line per t_init with its 95 % CI band, and the
     diagonal of perfect calibration."""
     rewards = list(dict.fromkeys(c.reward for c in rows))
-    columns = min(len(rewards), PANELS_PER_ROW)
-    figure = Figure(figsize=(3.2 * columns, 3.0 * math.ceil(len(rewards) / columns) + 0.4), dpi=130,
-                    layout="constrained")  # fmt: skip
-    FigureCanvasAgg(figure)
-    axes = [
-        figure.add_subplot(math.ceil(len(rewards) / columns), columns, i + 1) for i in range(len(rewards))
-    ]
+    figure, axes = new_figure(len(rewards), width=3.2, height=3.0, per_row=PANELS_PER_ROW)
     for ax, reward in zip(axes, rewards):
         for c in (c for c in rows if c.reward == reward):
             low, high = np.array(c.achieved_ci).T

@@ -15,10 +15,15 @@ from flowr2a.reports.results import GridResults
 SCORES = (("PDMS", "pdms"), ("EP", "ep_v1"), ("TTC", "ttc_v1"))
 
 
-def new_figure(panels: int, width: float = 5.0) -> tuple[Figure, list]:
-    figure = Figure(figsize=(width * panels, 4.0), dpi=130, layout="constrained")
+def new_figure(
+    panels: int, width: float = 5.0, height: float = 4.0, per_row: int | None = None
+) -> tuple[Figure, list]:
+    """A figure of `panels` axes, `per_row` to a row (default: all in one row), each width x height inches."""
+    columns = min(panels, per_row or panels)
+    rows = -(-panels // columns)
+    figure = Figure(figsize=(width * columns, height * rows), dpi=130, layout="constrained")
     FigureCanvasAgg(figure)
-    return figure, [figure.add_subplot(1, panels, i + 1) for i in range(panels)]
+    return figure, [figure.add_subplot(rows, columns, i + 1) for i in range(panels)]
 
 
 def curve(ax, results: GridResults, settings: list[tuple], x_of, metric: str, label: str) -> list[str]:

@@ -50,12 +50,19 @@ def metric_value(record: dict, metric: str) -> float | None:
     """A run's metric; `selected@k/...` of a planner with at most k proposals is its `selected@all/...` (the
     evaluation writes selected@k only for k < N)."""
     metrics = record["metrics"]
-    if metric in metrics:
-        return float(metrics[metric])
+    key = stored_key(metric, metrics, metrics)
+    return None if key is None else float(metrics[key])
+
+
+def stored_key(metric: str, stored, metrics: dict) -> str | None:
+    """The key under which `stored` (a run's metrics, or its per-scene file) holds `metric`: itself, or
+    `selected@all/...` for `selected@k/...` of a planner with at most k proposals; None if neither."""
+    if metric in stored:
+        return metric
     head, _, name = metric.partition("/")
     k = head.removeprefix("selected@")
     if k.isdigit() and "proposals/count" in metrics and int(k) >= metrics["proposals/count"]:
-        return metrics.get(f"selected@all/{name}")
+        return f"selected@all/{name}" if f"selected@all/{name}" in stored else None
     return None
 
 
@@ -65,19 +72,17 @@ def scene_values(record: dict, metric: str) -> np.ndarray | None:
     name = record.get("scene_metrics")
     if not name or metric.startswith("cost/") or not (Path(record["dir"]) / name).is_file():
         return None
-    with np.load(Path(record["dir"]) / name) as scenes:
-        key = metric
-        head, _, rest = metric.partition("/")
-        k = head.removeprefix("selected@")
-        if (
-            key not in scenes.files
-            and k.isdigit()
-            and int(k) >= record["metrics"].get("proposals/count", 1e9)
-        ):
-            key = f"selected@all/{rest}"
-        if key not in scenes.files:
-            return None
-        return scenes[key][np.argsort(scenes["scene_index"], kind="stable")].astype(np.float64)
+    scenes = scene_file(str(Path(record["dir"]) / name))
+    key = stored_key(metric, scenes, record["metrics"])
+    return None if key is None else scenes[key]
+
+
+@cache
+def scene_file(path: str) -> dict[str, np.ndarray]:
+    """A run's per-scene metrics, read once per report: every column in scene order, float64."""
+    with np.load(path) as data:
+        order = np.argsort(data["scene_index"], kind="stable")
+        return {key: data[key][order].astype(np.float64) for key in data.files}
 
 
 COSTS = ("cost/training_seconds", "cost/evaluation_seconds", "cost/parameters_m")

@@ -1,4 +1,5 @@
-"""Confidence intervals of the report's cells from per-scene metrics (`scene_metrics.npz` of each run).
+"""Bootstrap confidence intervals from per-scene values: the report's cells (`scene_metrics.npz` of each
+run) and the conditioning-fidelity curves.
 
 A cell's value is the mean over its seeds and the test scenes, held as a (seeds, scenes) matrix whose
 columns are the same scenes for every seed. Its 95 % CI is a bootstrap that resamples the seeds and the
@@ -14,6 +15,18 @@ from scipy import stats
 
 BOOTSTRAP_SEED = 0
 BOOTSTRAP_RESAMPLES = 999
+
+
+def scene_ci(per_scene: np.ndarray, statistic) -> tuple[float, float]:
+    """95 % CI of `statistic(rows)` over the rows (scenes) of `per_scene`, resampled with every row whole
+    (the columns of one scene stay paired)."""
+    scenes = np.arange(len(per_scene))
+    result = stats.bootstrap(
+        (scenes,), lambda idx: statistic(per_scene[idx.astype(int)]), vectorized=False, paired=True,
+        n_resamples=BOOTSTRAP_RESAMPLES, confidence_level=0.95, method="percentile",
+        random_state=np.random.default_rng(BOOTSTRAP_SEED),
+    )  # fmt: skip
+    return float(result.confidence_interval.low), float(result.confidence_interval.high)
 
 
 def seed_scene_ci(matrix: np.ndarray) -> tuple[float, float]:

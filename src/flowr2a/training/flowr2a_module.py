@@ -106,8 +106,9 @@ class FlowR2AModule(L.LightningModule):
         return self.stages.total_epochs
 
     # ----------------------------------------------------------------------------------- losses
-    def stage1_losses(self, batch: dict[str, torch.Tensor]) -> dict[str, torch.Tensor]:
-        features = self.model.encode_scene(batch)
+    def stage1_losses(self, batch: dict[str, torch.Tensor], features=None) -> dict[str, torch.Tensor]:
+        """`features`: the batch's perception, where the caller has it already (validation)."""
+        features = self.model.encode_scene(batch) if features is None else features
         out = {
             f"perception/{k}": v
             for k, v in perception_losses(features, batch, self.losses.perception).items()
@@ -153,9 +154,11 @@ class FlowR2AModule(L.LightningModule):
         return losses["total"]
 
     def validation_step(self, batch, batch_index):
-        losses = self._losses(batch, "val")
-        if self.stage == 1:  # the decoder's use of its condition, a learning curve beside the losses
+        if self.stage == 2:
+            losses = self.stage2_losses(batch, "val")
+        else:  # with the decoder's use of its condition, a learning curve beside the losses
             features = self.model.encode_scene(batch)
+            losses = self.stage1_losses(batch, features)
             generator = torch.Generator().manual_seed(batch_index)  # the same path points every epoch
             use = self.model.condition_use(features, batch, generator)
             losses |= {f"decoder/{k}": v for k, v in use.items()}
