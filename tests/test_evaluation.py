@@ -33,6 +33,19 @@ def test_selection_follows_the_selector_among_the_first_k(scene):
     assert metrics["proposals/pdms_std"] == pytest.approx(reference.pdms.std())
     assert metrics["oracle/pdms"] == pytest.approx(reference.pdms.max())
     assert "selected@4/pdms" not in metrics  # k >= N is the "all" column
+    pick = reference.pdms[3]  # the selector's pick among all: its PDMS ranks among the other three
+    below, ties = np.sum(reference.pdms < pick), np.sum(reference.pdms == pick) - 1
+    assert metrics["selector/pick_rank"] == pytest.approx((below + ties / 2) / 3)
+    assert metrics["selector/pick_is_best"] == float(pick == reference.pdms.max())
+
+
+def test_the_selector_rank_of_a_pick_is_its_share_of_worse_proposals():
+    from flowr2a.evaluation.proposal_metrics import selector_ranking
+
+    pdms = np.array([0.2, 0.9, 0.5, 0.9])
+    assert selector_ranking(pdms, 1) == {"selector/pick_is_best": 1.0, "selector/pick_rank": (2 + 0.5) / 3}
+    assert selector_ranking(pdms, 0) == {"selector/pick_is_best": 0.0, "selector/pick_rank": 0.0}
+    assert selector_ranking(np.array([0.4]), 0)["selector/pick_rank"] == 1.0  # one proposal: nothing to rank
 
 
 def test_single_trajectory_and_scene_means(scene):

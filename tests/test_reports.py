@@ -42,16 +42,31 @@ SCORES = (
 
 
 def write(
-    root: Path, name: str, point, status: str, pdms: float, planner: str = "flowr2a", training=None
+    root: Path,
+    name: str,
+    point,
+    status: str,
+    pdms: float,
+    planner: str = "flowr2a",
+    training=None,
+    scenes=None,
 ) -> None:
+    """A run record of `point` whose every score is `pdms`; with `scenes` (S,), its per-scene metrics too."""
     metrics = {f"selected@{k}/{m}": pdms for k in ("all", "1", "4") for m in SCORES}
     metrics |= {"proposals/pdms_mean": pdms - 0.1, "proposals/pdms_std": 0.2, "proposals/count": 64.0,
                 "latency/total_ms": 10.0 + point.seed}  # fmt: skip
-    record = {"run_id": name, "status": status, "started": name, "training_fingerprint": "t",
+    record = {"run_id": name, "status": status, "started": name,
+              "training_fingerprint": "t" if scenes is None else point.training_fingerprint,
               "run_fingerprint": point.run_fingerprint, "planner": planner, "grid": point.grid,
               "config": {"seed": point.seed}, "metrics": metrics, "evaluation_seconds": 30.0,
               "training": training or {"status": "trained", "seconds": 100.0 * (1 + point.seed)}}  # fmt: skip
     (root / name).mkdir(parents=True)
+    if scenes is not None:
+        columns = {key: np.full(len(scenes), pdms) for key in metrics} | {
+            f"selected@{k}/{m}": scenes for k in ("all", "1", "4") for m in SCORES
+        }
+        np.savez(root / name / "scene_metrics.npz", scene_index=np.arange(len(scenes)), **columns)
+        record["scene_metrics"] = "scene_metrics.npz"
     (root / name / "run.json").write_text(json.dumps(record))
 
 
@@ -160,11 +175,14 @@ def test_a_report_of_named_grids_keeps_the_other_entries(store, reported, tmp_pa
     out = tmp_path / "report"
     shutil.copytree(reported, out)
     kept = (out / "table4a_reward_granularity.md").read_text()
-    empty = tmp_path / "empty_store"  # every table1 run is missing from it
-    empty.mkdir()
-    report.main(["--root", str(empty), "--out", str(out), "--no-qualitative", "--grids", "table1"])
+    rerun = tmp_path / "rerun_store"  # table1 only, every run scoring 0.6 now
+    for i, point in enumerate(grid_points("table1")):
+        write(rerun, f"r1_{i:02d}", point, "done", 0.6, planner=dict(point.params)["model"])
+    nowhere = tmp_path / "no_evidence"
+    args = ["--out", str(out), "--no-qualitative", "--grids", "table1", "--evidence", str(nowhere)]
+    report.main(["--root", str(rerun), *args])
     assert (out / "table4a_reward_granularity.md").read_text() == kept
-    assert "missing" in (out / "table1_planners.md").read_text()
+    assert "| Transfuser (1) | 60.0 ± 0.0 |" in (out / "table1_planners.md").read_text()
     readme = (out / "README.md").read_text().splitlines()
     rows = [line for line in readme if line.startswith("| [")]
     assert [row.split("]")[0] for row in rows] == [
@@ -174,7 +192,7 @@ def test_a_report_of_named_grids_keeps_the_other_entries(store, reported, tmp_pa
     ]  # same entries, same order
     table4_row = next(row for row in rows if row.startswith("| [table4a"))
     assert "1 of 15 runs missing" in table4_row  # as the full report wrote it
-    assert "15 of 15 runs missing" in next(row for row in rows if row.startswith("| [table1_planners"))
+    assert "all runs present" in next(row for row in rows if row.startswith("| [table1_planners"))
     assert "--grids table1" in readme[2]
 
 
@@ -250,3 +268,128 @@ def test_cells_of_runs_with_per_scene_metrics_show_a_ci_over_seeds_and_scenes(tm
     assert results.cell(settings["reward_score_only"], "selected@all/pdms", 100.0).ci is None
     table = markdown(spec, results)
     assert "71.0 ± 1.0" in table and f"71.0 [{low:.1f}, {high:.1f}]" in table and "95 % CI" in table
+
+
+# ------------------------------------------------------------------ paired statistics, claims, evidence
+def test_a_paired_difference_finds_a_constant_gain_and_its_probability_of_improvement():
+    from flowr2a.reports.statistics import paired_difference, probability_of_improvement
+
+    rng = np.random.default_rng(0)
+    b = rng.random((3, 80))  # (seeds, scenes)
+    a = b + 0.05
+    same = paired_difference(a, b, seeds_paired=True)
+    assert same.mean == pytest.approx(0.05) and same.low == pytest.approx(0.05) == pytest.approx(same.high)
+    assert same.p_improvement == 1.0  # every scene, every seed
+    apart = paired_difference(a, b, seeds_paired=False)  # other models: a seed index pairs nothing
+    assert apart.mean == pytest.approx(0.05) and apart.low < 0.05 < apart.high
+    assert 0.5 < apart.p_improvement < 1.0
+    assert probability_of_improvement(b, b) == pytest.approx(0.5)
+    with pytest.raises(ValueError, match="same scenes"):
+        paired_difference(a, b[:, :10], seeds_paired=False)
+    with pytest.raises(ValueError, match="same seeds"):
+        paired_difference(a, b[:2], seeds_paired=True)
+
+
+@pytest.mark.parametrize(
+    ("kind", "low", "high", "expected"),
+    [("greater", 0.2, 3.0, "reproduced"), ("greater", -3.0, -0.1, "contradicted"),
+     ("greater", -1.0, 2.0, "inconclusive"), ("equivalent", -0.8, 0.9, "reproduced"),
+     ("equivalent", 1.2, 3.0, "contradicted"), ("equivalent", -0.5, 1.5, "inconclusive")],
+)  # fmt: skip
+def test_a_claims_verdict_follows_the_ci_of_its_difference(kind, low, high, expected):
+    from flowr2a.reports.claims import CLAIMS, verdict
+    from flowr2a.reports.statistics import Difference
+
+    claim = next(c for c in CLAIMS if c.kind == kind)
+    assert verdict(claim, Difference((low + high) / 2, low, high, 0.5, False)) == expected
+
+
+@pytest.fixture(scope="module")
+def scene_store(tmp_path_factory):
+    """Table 4 with 40 per-scene PDMS values per run: per-timestep 0.1 above sub-rewards on every scene,
+    sub-rewards equal to score-only; sigma 0.02 without per-scene metrics; sigma 0 absent."""
+    root = tmp_path_factory.mktemp("scene_store")
+    base = np.where(np.arange(40) % 2 == 0, 0.5, 0.9)
+    gain = {"reward_per_timestep": 0.1, "reward_sub_rewards": 0.0, "reward_score_only": 0.0}
+    for i, point in enumerate(grid_points("table4")):
+        cell = dict(point.params)["cell"]
+        if cell == "sigma_0":
+            continue
+        scenes = None if cell == "sigma_002" else base + gain[cell] + 0.01 * point.seed
+        write(root, f"s{i:02d}", point, "done", 0.0 if scenes is None else scenes.mean(), scenes=scenes)
+    return root
+
+
+def test_each_claim_is_answered_from_the_per_scene_metrics_by_its_rule(scene_store):
+    from flowr2a.reports.claims import CLAIMS, answer
+
+    cache = {}
+    results_of = lambda grid: cache.setdefault(grid, GridResults(RunStore(scene_store), grid_points(grid)))
+    answers = {c.text: answer(c, results_of) for c in CLAIMS}
+    top = answers["Table 4a: per-timestep rewards beat sub-rewards (single proposal)"]
+    assert top.verdict == "reproduced" and top.difference.mean == pytest.approx(10.0)
+    assert top.difference.low > 0 and top.seeds == (3, 3) and not top.difference.seeds_paired
+    assert top.difference.p_improvement > 0.5
+    tie = answers["Table 4a: sub-rewards beat the score alone (single proposal)"]
+    assert tie.verdict == "inconclusive" and tie.difference.mean == pytest.approx(0.0)
+    assert (
+        answers["Table 4b: reward noise sigma 0.05 beats 0.02 (single proposal)"].verdict
+        == "no per-scene data"
+    )
+    assert answers["Table 4b: reward noise sigma 0.02 beats none (single proposal)"].verdict == "missing"
+    assert answers["Table 1: FlowR2A (60 proposals) beats the scoring planner Hydra-MDP"].verdict == "missing"
+
+
+def test_a_report_writes_its_claims_and_evidence_and_a_fresh_clone_reproduces_it(
+    scene_store, tmp_path, monkeypatch
+):
+    out = tmp_path / "paper"
+    report.main(["--root", str(scene_store), "--out", str(out), "--no-qualitative"])
+    claims_md = (out / "claims.md").read_text()
+    assert "| **reproduced** |" in claims_md and "| **missing** |" in claims_md
+    assert "claims.md" in (out / "README.md").read_text()
+    evidence = sorted(p.parent.name for p in (out / "evidence").glob("*/run.json"))
+    assert len(evidence) == 12 and all(
+        (out / "evidence" / e / "scene_metrics.npz").is_file() for e in evidence[:3]
+    )
+    made = {p.name: p.read_bytes() for p in out.glob("*.md") if p.name != "README.md"}
+    fresh = tmp_path / "clone"  # a fresh clone: the committed report and its evidence, no run store
+    shutil.copytree(out, fresh)
+    monkeypatch.chdir(tmp_path)  # where the default store (outputs/runs) is absent
+    report.main(["--out", str(fresh), "--no-qualitative"])
+    assert {p.name: p.read_bytes() for p in fresh.glob("*.md") if p.name != "README.md"} == made
+
+
+def test_a_report_never_replaces_entries_with_emptier_ones(scene_store, tmp_path):
+    out = tmp_path / "paper"
+    report.main(
+        ["--root", str(scene_store), "--out", str(out), "--no-qualitative", "--evidence", str(tmp_path / "e")]
+    )
+    table = (out / "table4a_reward_granularity.md").read_text()
+    with pytest.raises(SystemExit, match="no such run store"):  # a mistyped --root: nothing written
+        report.main(["--root", str(tmp_path / "runz"), "--out", str(out), "--no-qualitative"])
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    with pytest.raises(SystemExit, match="no finished run"):
+        report.main(["--root", str(empty), "--out", str(out), "--no-qualitative", "--evidence", str(empty)])
+    half = tmp_path / "half"  # seed 0 only: more runs missing than the report shows
+    for record in RunStore(scene_store).records:
+        if record["config"]["seed"] == 0:
+            shutil.copytree(record["dir"], half / record["run_id"])
+    report.main(["--root", str(half), "--out", str(out), "--no-qualitative", "--evidence", str(empty)])
+    assert (out / "table4a_reward_granularity.md").read_text() == table
+    assert "1 of 15 runs missing" not in (out / "README.md").read_text()
+
+
+def test_every_claim_side_names_one_setting_of_its_grid_and_the_study_runs_those_grids(tmp_path):
+    from flowr2a.reports.claims import CLAIMS, _setting
+    from flowr2a.reports.entries import report_grids
+
+    empty = RunStore(tmp_path)
+    for claim in CLAIMS:
+        for side in (claim.a, claim.b):
+            assert side.grid in report_grids()
+            assert (
+                dict(_setting(GridResults(empty, grid_points(side.grid)), side)).items()
+                >= side.params.items()
+            )

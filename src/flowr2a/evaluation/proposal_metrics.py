@@ -6,6 +6,9 @@ Per scene the planner gives N proposals (in the order it generated them) and the
   k = N is the planner's actual output (Tables 1 and 2).
 - `proposals`: mean and std over all N proposals (how on-distribution every sample is), and `oracle`: the
   best of all N by the metric itself (an upper bound on selection).
+- `selector`: how well the pick among all N ranks by PDMS: `pick_is_best` (1 if no proposal scores a higher
+  PDMS than the pick) and `pick_rank` (the share of proposals whose PDMS is below the pick's, ties counted
+  half: 0.5 is a random pick's expectation, 1 the best).
 EC needs the previous frame's plan; the evaluation scores frames independently, so EC is undefined and EPDMS
 drops its term (denominator 14), as the scorer documents.
 """
@@ -82,7 +85,15 @@ def selection_metrics(
         out[f"proposals/{m}_std"] = float(values.std())
         out[f"oracle/{m}"] = float(values.max())
     out["proposals/count"] = float(n)  # selected@k exists for k < N only; with k >= N it is selected@all
-    return out
+    return out | selector_ranking(result.pdms, int(np.argmax(selector_scores)))
+
+
+def selector_ranking(pdms: np.ndarray, pick: int) -> dict[str, float]:
+    """`selector/pick_is_best` and `selector/pick_rank` of the pick among all N proposals (module docstring)."""
+    picked = pdms[pick]
+    below, ties = float(np.sum(pdms < picked)), float(np.sum(pdms == picked) - 1)
+    rank = (below + 0.5 * ties) / (len(pdms) - 1) if len(pdms) > 1 else 1.0
+    return {"selector/pick_is_best": float(picked >= pdms.max()), "selector/pick_rank": rank}
 
 
 def metrics_of_scored(result: ScoreResult, index: int) -> dict[str, float]:

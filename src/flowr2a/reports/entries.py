@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from flowr2a.reports import figures
 from flowr2a.reports.catalogue import TABLES
+from flowr2a.reports.claims import claim_grids
 
 FIGURES = (  # (file, grid, function, what it shows)
     ("fig_reward_ablation.png", "reward_target", figures.reward_target,
@@ -17,6 +18,6 @@ FIGURES = (  # (file, grid, function, what it shows)
 
 
 def report_grids() -> tuple[str, ...]:
-    """Every grid some table or figure is made of, in report order."""
-    grids = [spec.grid for spec in TABLES] + [grid for _, grid, _, _ in FIGURES]
+    """Every grid some table, figure or claim is made of, in report order."""
+    grids = [spec.grid for spec in TABLES] + [grid for _, grid, _, _ in FIGURES] + list(claim_grids())
     return tuple(dict.fromkeys(grids))

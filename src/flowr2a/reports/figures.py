@@ -1,5 +1,6 @@
-"""The paper's curves from grid results, as PNG: mean over seeds with a +- std band; a point without runs is
-left out of its line and named in the figure, never drawn as a value."""
+"""The paper's curves from grid results, as PNG: the mean over seeds and test scenes with its 95 % CI band
+(`Cell.band`: mean +- seed std for runs without per-scene metrics); a point without runs is left out of its
+line and named in the figure, never drawn as a value."""
 
 from __future__ import annotations
 
@@ -27,8 +28,8 @@ def new_figure(
 
 
 def curve(ax, results: GridResults, settings: list[tuple], x_of, metric: str, label: str) -> list[str]:
-    """One mean +- std line over `settings`; returns the labels of the x values that have no run."""
-    xs, means, stds, missing = [], [], [], []
+    """One line over `settings` with its CI band; returns the labels of the x values that have no run."""
+    xs, means, bands, missing = [], [], [], []
     for s in sorted(settings, key=x_of):
         cell = results.cell(s, metric, 100.0)
         if cell.missing:
@@ -36,10 +37,11 @@ def curve(ax, results: GridResults, settings: list[tuple], x_of, metric: str, la
             continue
         xs.append(x_of(s))
         means.append(cell.mean)
-        stds.append(cell.std)
+        bands.append(cell.band)
     if xs:
         (line,) = ax.plot(xs, means, marker="o", label=label)
-        ax.fill_between(xs, np.subtract(means, stds), np.add(means, stds), color=line.get_color(), alpha=0.2)
+        low, high = np.transpose(bands)
+        ax.fill_between(xs, low, high, color=line.get_color(), alpha=0.2)
     return missing
 
 
@@ -68,7 +70,7 @@ def reward_target(results: GridResults, path: Path) -> Path:
 
 
 def scores_over(results: GridResults, path: Path, key: str, **labels) -> Path:
-    """PDMS, EP and TTC (mean +- std over seeds) against the swept config `key`."""
+    """PDMS, EP and TTC (with their CI bands) against the swept config `key`."""
     figure, axes = new_figure(1)
     missing = []
     for label, metric in SCORES:
@@ -94,10 +96,10 @@ def selector_effect(results: GridResults, path: Path, counts=(1, 2, 4, 8, 16, 32
         present = [k for k, c in cells.items() if not c.missing]
         missing += [f"{label} @ {k}" for k in counts if k not in present]
         if present:
-            means = np.array([cells[k].mean for k in present])
-            stds = np.array([cells[k].std for k in present])
+            means = [cells[k].mean for k in present]
+            low, high = np.transpose([cells[k].band for k in present])
             (line,) = axes[0].plot(present, means, marker="o", label=label)
-            axes[0].fill_between(present, means - stds, means + stds, color=line.get_color(), alpha=0.2)
+            axes[0].fill_between(present, low, high, color=line.get_color(), alpha=0.2)
     axes[0].set(
         xscale="log", xlabel="proposals scored by the selector", ylabel="score x 100", title="mode selector"
     )
@@ -105,30 +107,23 @@ def selector_effect(results: GridResults, path: Path, counts=(1, 2, 4, 8, 16, 32
 
 
 def sampling_space(results: GridResults, path: Path) -> Path:
-    """PDMS over r_high's [s_min, 1] x t_init's [t_min, 0.9]: a heat map with the value in each cell."""
+    """PDMS over r_high's [s_min, 1] x t_init's [t_min, 0.9]: a heat map with each cell's mean and CI."""
     s_values = sorted({float(param(s, "sampling.s_min")) for s in results.settings()})
     t_values = sorted({float(param(s, "sampling.t_min")) for s in results.settings()})
     grid = np.full((len(t_values), len(s_values)), np.nan)
+    labels = np.full(grid.shape, "missing", dtype=object)
     for s in results.settings():
         cell = results.cell(s, "selected@all/pdms", 100.0)
-        i, j = (
-            t_values.index(float(param(s, "sampling.t_min"))),
-            s_values.index(float(param(s, "sampling.s_min"))),
-        )
-        grid[i, j] = np.nan if cell.missing else cell.mean
+        i = t_values.index(float(param(s, "sampling.t_min")))
+        j = s_values.index(float(param(s, "sampling.s_min")))
+        if not cell.missing:
+            grid[i, j] = cell.mean
+            labels[i, j] = f"{cell.mean:.1f}\n[{cell.band[0]:.1f}, {cell.band[1]:.1f}]"
     figure, axes = new_figure(1, 6.0)
     ax = axes[0]
     image = ax.imshow(grid, cmap="RdYlGn", origin="lower", aspect="auto")
-    for i in range(len(t_values)):
-        for j in range(len(s_values)):
-            ax.text(
-                j,
-                i,
-                "missing" if np.isnan(grid[i, j]) else f"{grid[i, j]:.1f}",
-                ha="center",
-                va="center",
-                fontsize=8,
-            )
+    for (i, j), label in np.ndenumerate(labels):
+        ax.text(j, i, label, ha="center", va="center", fontsize=7)
     ax.set(xticks=range(len(s_values)), xticklabels=[f"[{v:g}, 1]" for v in s_values],
            yticks=range(len(t_values)), yticklabels=[f"[{v:g}, 0.9]" for v in t_values],
            xlabel="r_high target range", ylabel="t_init range", title="sampling space: PDMS (10 proposals)")  # fmt: skip
@@ -143,7 +138,8 @@ def objective_balance(results: GridResults, path: Path) -> Path:
 
 
 def topk_comparison(results: GridResults, path: Path) -> Path:
-    """Each planner's PDMS of the pick among 1, 4 and all proposals, and its proposals' mean +- std."""
+    """Each planner's PDMS of the pick among 1, 4 and all proposals (error bars: their CIs), and its
+    proposals' mean +- std over proposals."""
     figure, axes = new_figure(1, 7.0)
     ax = axes[0]
     settings = sorted(results.settings(), key=lambda s: list(PLANNERS).index(param(s, "model")))
@@ -157,7 +153,9 @@ def topk_comparison(results: GridResults, path: Path) -> Path:
             if cell.missing:
                 missing.append(f"{param(s, 'model')} {label}")
                 continue
-            error = results.cell(s, "proposals/pdms_std", 100.0).mean if label == "mean of all" else cell.std
+            spread = results.cell(s, "proposals/pdms_std", 100.0).mean
+            low, high = (cell.mean - spread, cell.mean + spread) if label == "mean of all" else cell.band
+            error = [[cell.mean - low], [high - cell.mean]]
             ax.bar(i + (b - 1.5) * width, cell.mean, width, yerr=error, capsize=2, color=f"C{b}",
                    label=label if i == 0 else None)  # fmt: skip
     ax.set(xticks=range(len(settings)), xticklabels=[PLANNERS.get(param(s, "model")) for s in settings],

@@ -3,14 +3,14 @@ many seeds were found, and `missing` where none was. A missing run never turns i
 
 Besides a run's own metrics, the `cost/...` ones come from its record (`cost_value`): the training seconds
 of the run that trained its model (itself, or the run it reused), its evaluation seconds, and the number
-of trainable parameters of that model's checkpoint."""
+of trainable parameters of that model (`model_parameters`)."""
 
 from __future__ import annotations
 
 import math
 import statistics
 from dataclasses import dataclass
-from functools import cache
+from functools import cache, cached_property
 from pathlib import Path
 
 import numpy as np
@@ -40,10 +40,15 @@ class Cell:
     def std(self) -> float:
         return statistics.stdev(self.values) if len(self.values) > 1 else 0.0
 
-    @property
+    @cached_property
     def ci(self) -> tuple[float, float] | None:
         """95 % CI over seeds and test scenes (`flowr2a.reports.statistics`); None without per-scene data."""
         return None if self.scenes is None else seed_scene_ci(self.scenes)
+
+    @property
+    def band(self) -> tuple[float, float]:
+        """What a curve shades or an error bar spans: the 95 % CI, or mean +- std without per-scene data."""
+        return self.ci or (self.mean - self.std, self.mean + self.std)
 
 
 def metric_value(record: dict, metric: str) -> float | None:
@@ -111,12 +116,22 @@ def cost_value(record: dict, metric: str, runs: dict[str, dict]) -> float | None
     training = (source or {}).get("training") or {}
     if metric == "cost/training_seconds":
         return training.get("seconds")
-    checkpoint = training.get("checkpoint")
     if metric != "cost/parameters_m":
         raise ValueError(f"unknown cost metric {metric!r}; allowed: {COSTS}")
+    count = model_parameters(source) if source else None
+    return None if count is None else count / 1e6
+
+
+def model_parameters(trained: dict) -> int | None:
+    """Trainable parameters of the model a run trained: as its committed evidence recorded them
+    (`training.parameters`, `flowr2a.reports.evidence`), else counted from its checkpoint if still there."""
+    training = trained.get("training") or {}
+    if "parameters" in training:
+        return int(training["parameters"])
+    checkpoint = training.get("checkpoint")
     if not checkpoint or not Path(checkpoint).is_file():
         return None
-    return parameter_count(checkpoint, source.get("planner") or "flowr2a") / 1e6
+    return parameter_count(checkpoint, trained.get("planner") or "flowr2a")
 
 
 class GridResults:

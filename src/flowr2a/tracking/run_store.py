@@ -43,10 +43,16 @@ def read_record(path: Path) -> dict:
 
 
 class RunStore:
-    def __init__(self, root: Path | str):
+    def __init__(self, root: Path | str, *more: Path | str):
+        """The records under `root`, and under `more` roots (a report's committed evidence) where a run id is
+        not already found in an earlier root."""
         self.root = Path(root)
-        paths = sorted(self.root.glob(f"**/{RECORD_NAME}")) if self.root.is_dir() else []
-        self.records = sorted((read_record(p) for p in paths), key=lambda r: r["started"])
+        records: dict[str, dict] = {}
+        for folder in (self.root, *map(Path, more)):
+            paths = sorted(folder.glob(f"**/{RECORD_NAME}")) if folder.is_dir() else []
+            for record in map(read_record, paths):
+                records.setdefault(record["run_id"], record)
+        self.records = sorted(records.values(), key=lambda r: r["started"])
 
     def frame(self) -> pd.DataFrame:
         """One row per run: the record's fields, `config.<key path>` and `metrics.<name>` columns."""
