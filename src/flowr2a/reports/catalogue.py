@@ -25,6 +25,16 @@ LATENCY = tuple(Column(f"{c} (ms)", f"latency/{k}_ms", 1.0) for c, k in
                  ("Selector", "selector"), ("Total", "total")))  # fmt: skip
 
 
+# FlowR2A versus Hydra-MDP, diagnosed: the pick against the best of the same proposals (oracle), the pick's
+# PDMS rank among them (x 100: 50 is a random pick's expectation, 100 the best) and how often it is the best.
+SELECTION = (
+    Column("PDMS (pick)", "selected@all/pdms"),
+    Column("PDMS (oracle)", "oracle/pdms"),
+    Column("Pick rank", "selector/pick_rank"),
+    Column("Pick is best (%)", "selector/pick_is_best"),
+)
+
+
 def param(params: tuple, key: str) -> str:
     return dict(params)[key]
 
@@ -33,6 +43,10 @@ def in_order(key: str, labels: dict):
     order = list(labels)
     return dict(keep=lambda p: param(p, key) in labels, order=lambda p: order.index(param(p, key)),
                 settings=lambda p: labels[param(p, key)])  # fmt: skip
+
+
+def planner_order(params: tuple) -> int:
+    return list(PLANNERS).index(param(params, "model"))
 
 
 def planner_label(params: tuple) -> str:
@@ -46,17 +60,17 @@ TABLES = (
     TableSpec("table4b_reward_noise", "Table 4b: reward noise augmentation (single proposal)", "table4",
               SINGLE, transpose=True, **in_order("cell", SIGMA_CELLS)),
     TableSpec("table1_planners", "Table 1: planners on the test split (proposals in brackets; v1 and v2 scores)",
-              "table1", (*V1, *V2), settings=planner_label, order=lambda p: list(PLANNERS).index(param(p, "model"))),
+              "table1", (*V1, *V2), settings=planner_label, order=planner_order),
     TableSpec("table1_cost", "Table 1 (cost): training and evaluation wall time (s, this machine), one-scene "
               "planning latency (ms) and trainable parameters (M) of each planner", "table1",
               (Column("Training (s)", "cost/training_seconds", 1.0, 0), Column("Evaluation (s)", "cost/evaluation_seconds", 1.0, 0),
                Column("Latency (ms)", "latency/total_ms", 1.0), Column("Parameters (M)", "cost/parameters_m", 1.0, 2)),
-              settings=planner_label, order=lambda p: list(PLANNERS).index(param(p, "model"))),
+              settings=planner_label, order=planner_order),
     TableSpec("table3_proposal_quality", "Table 3: proposal quality, the pick among 1, 4 and all 64 proposals, "
               "and mean / std over all proposals", "proposal_quality",
               (*(Column(f"{m.upper()}@{k}", f"selected@{k}/{m}") for m in ("pdms", "ep", "ttc") for k in (1, 4, "all")),
                Column("PDMS mean", "proposals/pdms_mean"), Column("PDMS std", "proposals/pdms_std")),
-              settings=planner_label, order=lambda p: list(PLANNERS).index(param(p, "model"))),
+              settings=planner_label, order=planner_order),
     TableSpec("table7_latency", "Table 7: per-component latency of one-scene plans (ms, this machine) and PDMS",
               "latency", (*LATENCY, Column("PDMS", "selected@all/pdms")),
               settings=lambda p: ", ".join(f"{k.split('.')[-1]}={v}" for k, v in p)),
@@ -66,4 +80,19 @@ TABLES = (
               settings=lambda p: f"K={param(p, 'sampling.num_steps')}"),
     TableSpec("table9_selector_weights", "Table 9: the selector's aggregation weights (w_EP, w_TTC, w_HC)",
               "selector_weights", V1, settings=lambda p: param(p, "sampling.score_weights")),
+    TableSpec("table_selection", "Diagnosis: each planner's pick against the best of its own proposals (oracle; "
+              "FlowR2A 64 proposals), the pick's PDMS rank among them (50: random, 100: the best)",
+              "proposal_quality", SELECTION, settings=planner_label, order=planner_order),
+    TableSpec("table_learning_curve", "Diagnosis: FlowR2A and Hydra-MDP trained for 4, 8 and 16 stage-1 epochs "
+              "(seed 0)", "learning_curve", SELECTION[:2],
+              settings=lambda p: f"{PLANNERS[param(p, 'model')]}, {param(p, 'stages.stage1_epochs')} epochs",
+              order=lambda p: (planner_order(p), int(param(p, "stages.stage1_epochs")))),
+    TableSpec("table_data_scale", "Diagnosis: FlowR2A and Hydra-MDP trained on 1,000 and 2,000 scenes (seed 0)",
+              "data_scale", SELECTION[:2],
+              settings=lambda p: f"{PLANNERS[param(p, 'model')]}, {4 * int(param(p, 'data.train.num_logs')):,} scenes",
+              order=lambda p: (planner_order(p), int(param(p, "data.train.num_logs")))),
+    TableSpec("table_selector_training", "Diagnosis: FlowR2A's stage 2 (selector) trained longer and on every "
+              "scene (seed 0)", "selector_training", SELECTION,
+              settings=lambda p: f"stage-2 epochs {param(p, 'stages.stage2_epochs')}, scenes "
+                                 f"{float(param(p, 'stages.stage2_scene_fraction')):.0%}"),
 )  # fmt: skip

@@ -14,6 +14,8 @@ FIGURES = (  # (file, grid, function, what it shows)
     ("fig_sampling_space.png", "sampling_space", figures.sampling_space, "PDMS over the r_high x t_init ranges"),
     ("fig_objective_balance.png", "objective_balance", figures.objective_balance, "EP / TTC trade-off by s_min"),
     ("fig_topk.png", "proposal_quality", figures.topk_comparison, "each planner's pick among 1, 4, all proposals"),
+    ("fig_learning_curve.png", "learning_curve", figures.learning_curve,
+     "FlowR2A and Hydra-MDP: the pick and the best proposal versus stage-1 epochs"),
 )  # fmt: skip
 
 

@@ -161,3 +161,16 @@ def topk_comparison(results: GridResults, path: Path) -> Path:
     ax.set(xticks=range(len(settings)), xticklabels=[PLANNERS.get(param(s, "model")) for s in settings],
            ylabel="PDMS x 100", title="proposal quality: the pick among the first k, and all proposals")  # fmt: skip
     return finish(figure, axes, path, missing)
+
+
+def learning_curve(results: GridResults, path: Path) -> Path:
+    """FlowR2A's and Hydra-MDP's pick and best proposal (oracle) PDMS against their stage-1 epochs."""
+    figure, axes = new_figure(1)
+    missing = []
+    for model in ("default", "hydra_mdp"):
+        settings = [s for s in results.settings() if param(s, "model") == model]
+        for metric, what in (("selected@all/pdms", "pick"), ("oracle/pdms", "oracle")):
+            missing += curve(axes[0], results, settings, lambda s: float(param(s, "stages.stage1_epochs")),
+                             metric, f"{PLANNERS[model]} {what}")  # fmt: skip
+    axes[0].set(xlabel="stage-1 epochs", ylabel="PDMS x 100", title="learning curve: the pick and the best proposal")
+    return finish(figure, axes, path, missing)
