@@ -28,12 +28,13 @@ sys.path.insert(0, str(ROOT))
 from flowr2a.data.pipeline import available_cores  # noqa: E402
 from flowr2a.search.definition import SWEEPS, available, load_definition  # noqa: E402
 from flowr2a.search.export import export_study  # noqa: E402
-from flowr2a.search.objective import compose_trial, make_objective  # noqa: E402
+from flowr2a.search.objective import check_space, compose_trial, make_objective  # noqa: E402
 from flowr2a.search.study import (  # noqa: E402
     budget_used,
     default_storage,
     fail_running,
     load_study,
+    new_stream,
     open_storage,
     run_worker,
 )  # fmt: skip
@@ -56,24 +57,31 @@ def arguments(argv=None) -> argparse.Namespace:
     parser.add_argument("--fail-running", action="store_true",
                         help="first fail and re-queue every RUNNING trial (only while no worker runs)")  # fmt: skip
     parser.add_argument("--sweeps-dir", default=str(SWEEPS), help="where <name>.yaml is (default: sweeps/)")
+    parser.add_argument("--sampler-stream", type=int, default=None,
+                        help="seed the sampler with this stream (as a trial's `sampler_stream` records it) to "
+                             "replay a process's draws; default: a new one per process")  # fmt: skip
     argv = list(sys.argv[1:] if argv is None else argv)
     split = argv.index("--") if "--" in argv else len(argv)
     args = parser.parse_args(argv[:split])
     args.overrides = argv[split + 1 :]  # Hydra overrides of every trial
     if args.workers < 1 or (args.trials is not None and args.trials < 1):
         parser.error(f"--workers={args.workers} and --trials={args.trials} must be >= 1")
+    if args.sampler_stream is not None and args.sampler_stream < 0:
+        parser.error(f"--sampler-stream={args.sampler_stream} must be >= 0")
+    args.stream = new_stream() if args.sampler_stream is None else args.sampler_stream
     return args
 
 
 def setup(args, worker_index: int = 0):
-    """The definition, the storage URL and the study, checked before any trial runs."""
+    """The definition, the storage URL and the study, checked before any trial runs (bad overrides fail
+    here). Worker i samples stream + i."""
     definition = load_definition(args.name, Path(args.sweeps_dir))
     extra = list(args.overrides)
     root = Path(
         compose_trial([*definition.overrides, *extra]).tracking.root
-    ).resolve()  # bad overrides fail here
+    ).resolve()
     url = args.storage or default_storage(definition, root)
-    study = load_study(definition, open_storage(url, definition), worker_index)
+    study = load_study(definition, open_storage(url, definition), args.stream + worker_index)
     return definition, extra, root, url, study
 
 
@@ -86,16 +94,20 @@ def worker(args, threads: int, index: int, ready=None) -> int:
         )  # all workers start their trials together, none races ahead while others import
     budget = args.trials or definition.n_trials
     lock = root / "sweeps" / f"{definition.name}.lock"
-    return run_worker(study, make_objective(definition, extra), budget, lock, definition.heartbeat_s / 2)
+    objective = make_objective(definition, extra, args.stream + index)
+    return run_worker(study, objective, budget, lock, definition.heartbeat_s / 2)
 
 
 def main(argv=None) -> None:
     args = arguments(argv)
-    definition, _, _, url, study = setup(args)
+    definition, extra, _, url, study = setup(args)
+    if not args.export_only:
+        check_space(definition, extra)  # both ends of every range compose and pass the checks: no trial spent
     budget = args.trials or definition.n_trials
     if args.fail_running:
         print(f"failed and re-queued the running trials {fail_running(study, open_storage(url, definition))}")
-    print(f"study {definition.name} in {url}: {budget_used(study)} of {budget} trials used")
+    print(f"study {definition.name} in {url}: {budget_used(study)} of {budget} trials used; sampler stream "
+          f"{args.stream} (--sampler-stream {args.stream} replays these draws)")  # fmt: skip
     if not args.export_only:
         threads = max(1, available_cores() // args.workers)
         if args.workers > 1 and not study.get_trials(deepcopy=False):
@@ -120,4 +132,7 @@ def main(argv=None) -> None:
 
 
 if __name__ == "__main__":
-    main()
+    try:
+        main()
+    except ValueError as error:  # a bad definition, space or storage: the message names it, no traceback
+        raise SystemExit(f"search.py: {error}") from None

@@ -5,7 +5,10 @@ from __future__ import annotations
 
 import json
 import math
+import signal
+import subprocess
 import sys
+import time
 from pathlib import Path
 
 import lightning as L
@@ -14,6 +17,7 @@ import pytest
 import torch
 from conftest import ROOT, TINY_RUN, composed, run_script
 
+from flowr2a.tracking.run_record import is_dead
 from flowr2a.tracking.run_store import RunStore
 
 sys.path.insert(0, str(ROOT))
@@ -121,3 +125,64 @@ def test_a_cut_off_training_resumes_from_its_last_checkpoint(tiny_data, tmp_path
     logged = pd.read_csv(tmp_path / "second" / "logs" / "version_0" / "metrics.csv")
     assert set(logged["epoch"].dropna().astype(int)) == {1}  # epoch 0 was not trained again
     assert RunStore(tmp_path).results()["run_id"].tolist() == ["second"]  # the failed run is not a result
+
+
+@pytest.mark.slow  # three tiny trainings as real processes, one killed: ~2 min
+def test_a_training_killed_for_real_resumes_bit_identical(tiny_data, tmp_path):
+    """SIGKILL once the first epoch's checkpoint is written: the record says `running` but is told dead; the
+    rerun of the same command marks it failed, resumes it, and its final model equals an uninterrupted run's,
+    tensor for tensor (at 078371e all 321 tensors differed)."""
+    base = [*TINY_RUN, "stages.stage1_epochs=2", f"data.root={tiny_data}", "evaluation.latency_scenes=0"]
+    cut = [*base, f"tracking.root={tmp_path / 'cut'}", f"hydra.run.dir={tmp_path / 'cut' / 'first'}"]
+    process = subprocess.Popen([sys.executable, str(ROOT / "train.py"), *cut], cwd=ROOT,
+                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)  # fmt: skip
+    checkpoint = tmp_path / "cut" / "first" / "checkpoints" / "last.ckpt"
+    deadline = time.time() + 300
+    while time.time() < deadline and process.poll() is None and not checkpoint.exists():
+        time.sleep(0.2)
+    process.kill()  # SIGKILL: no handler, no last words
+    process.wait(timeout=60)
+    assert process.returncode == -signal.SIGKILL and checkpoint.exists(), "killed too late or too early"
+    killed = json.loads((tmp_path / "cut" / "first" / "run.json").read_text())
+    assert killed["status"] == "running" and f"process {process.pid}" in is_dead(
+        killed
+    )  # a dead run, told apart
+    again = run_script("train.py", *cut[:-1], f"hydra.run.dir={tmp_path / 'cut' / 'second'}")
+    assert again.returncode == 0, again.stderr[-3000:]
+    resumed = json.loads((tmp_path / "cut" / "second" / "run.json").read_text())
+    assert resumed["training"]["status"] == "resumed"
+    killed = json.loads((tmp_path / "cut" / "first" / "run.json").read_text())
+    assert (
+        killed["status"] == "failed" and "the run died" in killed["error"]["message"]
+    )  # marked by the rerun
+    whole = run_script(
+        "train.py",
+        *base,
+        f"tracking.root={tmp_path / 'whole'}",
+        f"hydra.run.dir={tmp_path / 'whole' / 'run'}",
+    )
+    assert whole.returncode == 0, whole.stderr[-3000:]
+    states = [torch.load(tmp_path / run / "checkpoints" / "last.ckpt", weights_only=True)["state_dict"]
+              for run in ("cut/second", "whole/run")]  # fmt: skip
+    assert [k for k in states[1] if not torch.equal(states[0][k], states[1][k])] == []
+
+
+def test_a_truncated_last_checkpoint_falls_back_to_the_epoch_checkpoint_beside_it(
+    tiny_data, tmp_path, capsys
+):
+    overrides = [*TINY_RUN, f"data.root={tiny_data}", f"tracking.root={tmp_path}", "stages.stage1_epochs=2",
+                 "stages.stage2_epochs=0", "evaluation.latency_scenes=0"]  # fmt: skip
+    cfg = composed(*overrides)
+    with pytest.raises(RuntimeError, match="simulated crash"):
+        train.run_tracked(cfg, tmp_path / "first", overrides, [StopAfterFirstEpoch()])
+    last = tmp_path / "first" / "checkpoints" / "last.ckpt"
+    last.write_bytes(last.read_bytes()[:1000])  # cut off while it was written
+    (epoch,) = [p for p in last.parent.glob("*.ckpt") if p != last]
+    record = train.run_tracked(cfg, tmp_path / "second", overrides)
+    assert record["status"] == "done" and record["training"]["status"] == "resumed"
+    assert record["training"]["resumed_from"] == str(epoch)
+    assert f"not resuming from {last}" in capsys.readouterr().out
+    epoch.write_bytes(b"")  # nothing readable is left: the third run trains from the start
+    (tmp_path / "second" / "run.json").unlink()  # (so that it does not find the model trained)
+    third = train.run_tracked(cfg, tmp_path / "third", overrides)
+    assert third["training"]["status"] == "trained" and "training from the start" in capsys.readouterr().out

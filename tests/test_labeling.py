@@ -422,3 +422,45 @@ def test_datamodule_labels_missing_splits_and_serves_batches(store):
     assert batch["input/bev_input"].shape[0] == 5 and batch["decoder/index"].shape == (5, 4)
     with pytest.raises(ValueError, match="batch_size=0"):
         DenseRewardDataModule(job, vocab_cfg, SamplerConfig(), batch_size=0)
+
+
+@pytest.mark.parametrize("damage", ["deleted", "bit_flipped"])
+def test_a_damaged_finished_shard_is_set_aside_and_labeled_again(tiny_data, tmp_path, damage, capsys):
+    """label.py on a store whose finished shard lost a field file or had one byte changed: it verifies the
+    shard as a training run would, moves it aside (never deleted) and labels it again."""
+    shutil.copytree(tiny_store(tiny_data), tiny_store(tmp_path))
+    job, vocab_cfg = tiny_job(tmp_path)
+    shard = tiny_store(tmp_path) / "val" / ShardSpec(0, 1).name
+    target = shard / "ttc_time.npy" if (shard / "ttc_time.npy").exists() else sorted(shard.glob("*.npy"))[0]
+    if damage == "deleted":
+        target.unlink()
+    else:
+        data = bytearray(target.read_bytes())
+        data[-1] ^= 0x01
+        target.write_bytes(bytes(data))
+    with pytest.raises(StoreError, match=target.name):
+        open_store_split(job, vocab_cfg, "val")  # what a training run says of it
+    label_shard(job, vocab_cfg, "val", ShardSpec(0, 1))
+    out = capsys.readouterr().out
+    assert target.name in out and "labeling it again" in out
+    aside = [p for p in shard.parent.iterdir() if ".damaged-" in p.name]
+    assert len(aside) == 1 and (aside[0] / "shard.json").is_file()  # kept for inspection
+    relabeled, _ = open_store_split(job, vocab_cfg, "val")
+    original, _ = open_store_split(*tiny_job(tiny_data), "val")
+    for name in ("token", "vocab.pdm_score", "vocab.ttc_time"):
+        np.testing.assert_array_equal(relabeled.column(name), original.column(name), err_msg=name)
+
+
+def test_a_labeled_store_is_used_without_writing_to_it(tiny_data, tmp_path):
+    """A training run on a complete store only reads it (a store on read-only storage works): no lock file
+    is created and no file changes."""
+    shutil.copytree(tiny_store(tiny_data), tiny_store(tmp_path))
+    for lock in tiny_store(tmp_path).glob("**/*.lock"):
+        lock.unlink()
+    files = lambda: {p: (p.stat().st_size, p.stat().st_mtime_ns) for p in tiny_store(tmp_path).glob("**/*")}
+    before = files()
+    job, vocab_cfg = tiny_job(tmp_path)
+    ensure_labeled(job, vocab_cfg, ("train", "val", "test"))
+    for split in ("train", "val", "test"):
+        open_store_split(job, vocab_cfg, split)
+    assert files() == before

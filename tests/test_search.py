@@ -220,3 +220,61 @@ def test_the_shipped_searches_load_and_compose():
         with initialize_config_dir(str(ROOT / "conf"), version_base=None):
             compose("config", overrides=list(definition.overrides))  # every base override is a real key
         assert definition.n_trials >= 1
+
+
+def test_a_bad_space_stops_the_search_before_its_first_trial(tmp_path):
+    """A misspelled key or a range past a knob's bounds: refused at both ends before any trial, so no trial
+    fails and none of the budget is spent."""
+    import search
+
+    for name, space in (
+        ("typo", {"sampling.cfg_scal": {"type": "float", "low": 1.0, "high": 5.0}}),
+        ("past", {"sampling.t_max": {"type": "float", "low": 0.6, "high": 1.5}}),
+    ):
+        definition = {
+            "space": space,
+            "overrides": [f"tracking.root={tmp_path / 'runs'}", f"data.root={tmp_path}"],
+        }
+        (tmp_path / f"{name}.yaml").write_text(yaml.safe_dump(definition))
+        with pytest.raises(ValueError, match="the config refuses"):
+            search.main([name, "--sweeps-dir", str(tmp_path), "--report-dir", str(tmp_path / "report")])
+        study = optuna.load_study(
+            study_name=name, storage=f"sqlite:///{tmp_path / 'runs' / 'sweeps' / f'{name}.db'}"
+        )
+        assert study.trials == [] and budget_used(study) == 0
+
+
+def test_trials_the_config_refused_do_not_count_against_the_budget():
+    from flowr2a.search.study import DEFINITION_ERROR
+
+    study = optuna.create_study()
+    study.add_trial(
+        optuna.trial.create_trial(state=TrialState.FAIL, user_attrs={DEFINITION_ERROR: "refused"})
+    )
+    study.add_trial(optuna.trial.create_trial(state=TrialState.FAIL))  # an error while it ran: it counts
+    study.add_trial(
+        optuna.trial.create_trial(
+            params={"x": 0.5}, distributions={"x": optuna.distributions.FloatDistribution(0, 1)}, value=1.0
+        )
+    )
+    assert budget_used(study) == 2
+
+
+@pytest.mark.slow
+def test_two_search_commands_on_one_study_draw_their_own_parameters(trained):
+    """Two separate `search.py` commands started together on one study (the README's several-machines
+    pattern): each samples its own stream, kept in its trials, so no draw is repeated."""
+    write_search(trained, "two_commands", n_trials=6)
+    command = [sys.executable, str(ROOT / "search.py"), *search_args(trained, "two_commands")]
+    processes = [
+        subprocess.Popen(command, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        for _ in range(2)
+    ]
+    outputs = [p.communicate(timeout=600)[0] for p in processes]
+    assert [p.returncode for p in processes] == [0, 0], outputs[0][-2000:] + outputs[1][-2000:]
+    trials = study_of(trained, "two_commands").get_trials(states=(TrialState.COMPLETE,))
+    draws = [t.params["sampling.cfg_scale"] for t in trials]
+    assert len(trials) == 6 and len(set(draws)) == 6
+    streams = {t.user_attrs["sampler_stream"] for t in trials}
+    assert len(streams) == 2 and {t.user_attrs["pid"] for t in trials} == {p.pid for p in processes}
+    assert all(f"--sampler-stream {s}" in "".join(outputs) for s in streams)  # printed: a run can be replayed

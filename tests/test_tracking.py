@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import json
 import multiprocessing
+import os
 from pathlib import Path
 
 import pytest
@@ -150,3 +151,21 @@ def test_a_run_refuses_a_corrupt_store_before_any_work(tmp_path):
         train.run_tracked(cfg, run_dir, [])
     assert not data.exists() and not run_dir.exists()  # nothing labeled, no new folder
     assert (store / "old" / "run.json").read_text() == "{truncated"  # the bad record is kept as it is
+
+
+def test_a_running_record_is_dead_when_its_process_or_its_heartbeat_is_gone():
+    import datetime as dt
+    import socket
+
+    from flowr2a.tracking.run_record import STALE_S, is_dead
+
+    now = dt.datetime.now(dt.timezone.utc)
+    beat = lambda seconds: (now - dt.timedelta(seconds=seconds)).isoformat()
+    elsewhere = {"status": "running", "host": "another-node", "pid": 1}
+    assert is_dead({**elsewhere, "heartbeat": beat(STALE_S + 60)}, now).startswith("its heartbeat stopped")
+    assert is_dead({**elsewhere, "heartbeat": beat(5)}, now) is None  # beating: alive wherever it runs
+    assert is_dead({**elsewhere}, now) is None  # no heartbeat, another host: nothing tells it is dead
+    here = {"status": "running", "host": socket.gethostname(), "pid": 2**22 + 12345}  # no such process
+    assert "is not running" in is_dead(here, now)
+    assert is_dead({**here, "pid": os.getpid()}, now) is None
+    assert is_dead({**here, "status": "done"}, now) is None

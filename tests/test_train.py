@@ -78,7 +78,7 @@ def test_resume_continues_from_the_checkpoint_into_stage_2(tiny_run, tmp_path):
     second = tmp_path / "second"
     result = run_script("train.py", f"data.root={tiny_run.data}", *TINY_RUN, f"hydra.run.dir={second}",
                         f"tracking.root={tmp_path / 'runs'}",
-                        f"resume={checkpoint}", "stages.stage2_epochs=2", "sampling.num_proposals=1")  # fmt: skip
+                        f"resume={checkpoint}", "stages.stage2_epochs=2", "sampling.num_proposals=1", "evaluation.proposal_counts=[1]")  # fmt: skip
     assert result.returncode == 0, result.stderr[-3000:]
     after = torch.load(second / "checkpoints" / "last.ckpt", weights_only=False)
     # 12 training scenes in batches of 4: a stage-1 epoch is 3 steps, a stage-2 epoch (6 scenes) 2 steps.
@@ -117,7 +117,7 @@ def test_evaluate_reuses_the_checkpoint_with_other_inference_knobs(tiny_run, tmp
     base = [f"data.root={tiny_run.data}", *TINY_RUN, f"checkpoint={tiny_run.checkpoint}"]
     out = tmp_path / "eval"
     result = run_script(
-        "evaluate.py", *base, "sampling.num_proposals=2", "sampling.cfg_scale=1", f"hydra.run.dir={out}"
+        "evaluate.py", *base, "sampling.num_proposals=2", "evaluation.proposal_counts=[1]", "sampling.cfg_scale=1", f"hydra.run.dir={out}"
     )
     assert result.returncode == 0, result.stderr[-3000:]
     metrics = json.loads((out / "metrics.json").read_text())["metrics"]

@@ -7,6 +7,7 @@ allowed, so a typo on the command line fails before any work starts.
 from __future__ import annotations
 
 import dataclasses
+import math
 import typing
 from typing import Any
 
@@ -49,7 +50,32 @@ def from_dict(cls: type, data: Any, path: str):
                 raise ValueError(f"{where}={list(value)} is an empty range (low > high)")
         elif typing.get_origin(hint) is dict or hint is dict:
             value = dict(value)
-        elif hint is float and isinstance(value, int) and not isinstance(value, bool):
-            value = float(value)  # `x=1` on the command line is the same config as `x=1.0` (one fingerprint)
+        elif hint is float:
+            value = finite_number(where, value)
+        elif hint is int:
+            value = whole_number(where, value)
         kwargs[key] = value
     return cls(**kwargs)
+
+
+def finite_number(where: str, value: Any) -> float:
+    """A float knob's value: a finite number (`x=1` is the same config as `x=1.0`: one fingerprint)."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ValueError(f"{where}={value!r}: must be a finite number")
+    return float(value)
+
+
+def whole_number(where: str, value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise ValueError(f"{where}={value!r}: must be a whole number")
+    return value
+
+
+def check_finite(node: Any, path: str = "") -> None:
+    """Every number of a plain config tree is finite: a NaN or an infinity anywhere names its key."""
+    items = node.items() if isinstance(node, dict) else enumerate(node) if isinstance(node, list) else ()
+    for key, value in items:
+        where = f"{path}.{key}" if path else str(key)
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"{where}={value}: must be a finite number")
+        check_finite(value, where)

@@ -6,10 +6,11 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import lightning as L
+import torch
 from hydra.utils import to_absolute_path
-from omegaconf import DictConfig
+from omegaconf import DictConfig, OmegaConf
 
-from flowr2a.config_utils import from_dict, plain
+from flowr2a.config_utils import check_finite, finite_number, from_dict, plain, whole_number
 from flowr2a.data.config import SamplerConfig
 from flowr2a.data.pipeline import available_cores, job_from_config
 from flowr2a.evaluation.proposal_metrics import EvaluationConfig
@@ -19,15 +20,40 @@ from flowr2a.training.datamodule import DenseRewardDataModule
 from flowr2a.training.planners import PLANNER_CLASSES, check_overrides, planner_kind, planner_module
 from flowr2a.training.stages import StagesConfig
 
+RUN_NUMBERS = {  # top-level knobs: (key, whole number?, null allowed?, lowest allowed)
+    "seed": (True, False, 0), "batch_size": (True, False, 1), "num_workers": (True, False, 0),
+    "threads": (True, True, 1), "label_workers": (True, True, 1), "sigma": (False, False, 0.0),
+}  # fmt: skip
+
+
+def check_run_knobs(cfg: DictConfig) -> None:
+    """Every number of the config finite, and the top-level knobs whole numbers in range, naming the key:
+    before any run folder, record or data exists."""
+    check_finite(OmegaConf.to_container(cfg, resolve=True))
+    for key, (whole, nullable, lowest) in RUN_NUMBERS.items():
+        value = cfg.get(key)
+        if value is None and nullable:
+            continue
+        value = whole_number(key, value) if whole else finite_number(key, value)
+        if value < lowest:
+            raise ValueError(f"{key}={value} must be >= {lowest:g}" + (" (or null)" if nullable else ""))
+
 
 def build_data(cfg: DictConfig):
     """The label job, data module and inference configs, checked before any data is labeled."""
+    check_run_knobs(cfg)
     job, vocab = job_from_config(cfg)
     sampler = SamplerConfig.from_dict(plain(cfg, "sampler"))
     sampling = from_dict(SamplingConfig, plain(cfg, "sampling"), "sampling")
     if planner_kind(cfg) == "flowr2a":  # r_high must ask each guided reward for a declared target
         RewardVariant.from_dict(plain(cfg, "reward")).check_guided(sampling.guided_rewards)
     evaluation = from_dict(EvaluationConfig, plain(cfg, "evaluation"), "evaluation")
+    too_many = [k for k in evaluation.proposal_counts if k > sampling.num_proposals]
+    if planner_kind(cfg) == "flowr2a" and too_many:
+        raise ValueError(
+            f"evaluation.proposal_counts={list(evaluation.proposal_counts)}: {too_many} exceed "
+            f"sampling.num_proposals={sampling.num_proposals} (the pick among the first k needs k <= N)"
+        )
     stages = from_dict(StagesConfig, plain(cfg, "stages"), "stages")
     label_workers = available_cores() if cfg.label_workers is None else int(cfg.label_workers)
     data = DenseRewardDataModule(
@@ -86,7 +112,14 @@ def load_checkpoint(cfg: DictConfig):
     if not path.is_file():
         raise FileNotFoundError(f"checkpoint {path} does not exist")
     kind = planner_kind(cfg)
-    module = load_trained(PLANNER_CLASSES[kind], path, cfg)
+    check_readable(path)
+    try:
+        module = load_trained(PLANNER_CLASSES[kind], path, cfg)
+    except TypeError as error:  # the saved hyper-parameters are another planner class's arguments
+        raise ValueError(
+            f"checkpoint {path} does not hold a {kind} planner ({error}); pass the model= it was trained "
+            f"with (kinds: {sorted(PLANNER_CLASSES)}; FlowR2A is model=default)"
+        ) from None
     for key in ("reward", "features", "vocab") if kind == "flowr2a" else ("features", "vocab"):
         trained, given = module.hparams[key], plain(cfg, key)
         if trained != given:
@@ -97,6 +130,27 @@ def load_checkpoint(cfg: DictConfig):
                 f"checkpoint's {key} config"
             )
     return module
+
+
+def check_readable(path: Path) -> None:
+    """A clear error for a file that is not a planner checkpoint of ours (empty, truncated, random bytes,
+    another program's), before Lightning's own messages (torch's weights_only advice, EOFError)."""
+    try:
+        checkpoint = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception as error:  # torch's unpickling and zip errors differ by the kind of damage
+        raise ValueError(
+            f"checkpoint {path} cannot be read as a Lightning checkpoint ({type(error).__name__}: "
+            f"{str(error)[:200]}); give the last.ckpt of a run that finished training"
+        ) from None
+    hparams = checkpoint.get("hyper_parameters") if isinstance(checkpoint, dict) else None
+    if (
+        not isinstance(hparams, dict)
+        or not isinstance(hparams.get("model"), dict)
+        or "state_dict" not in checkpoint
+    ):
+        raise ValueError(
+            f"checkpoint {path} holds no planner (hyper_parameters.model and state_dict): not one of ours"
+        )
 
 
 def _short(node: dict) -> str:

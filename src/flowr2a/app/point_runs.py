@@ -105,6 +105,7 @@ def _evaluate(points, configs, fingerprints, pending, source: dict, checkpoint: 
     try:
         for record in records:
             record.update(training={**reused, "seconds": 0.0})
+            record.start_heartbeat()
         groups: dict[tuple, list[int]] = {}
         for slot, i in enumerate(pending):
             evaluation = configs[i][3]

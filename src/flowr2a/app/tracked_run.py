@@ -17,7 +17,7 @@ import torch
 from lightning.pytorch.callbacks import ModelCheckpoint
 from omegaconf import DictConfig
 
-from flowr2a.app.build import build, load_trained, logger_for
+from flowr2a.app.build import build, check_readable, check_run_knobs, load_trained, logger_for
 from flowr2a.config_utils import plain
 from flowr2a.data.store_files import exclusive
 from flowr2a.evaluation.evaluate import EvaluationPoint, evaluate_points, results_table
@@ -25,6 +25,7 @@ from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
 from flowr2a.tracking.run_record import RunRecord
 from flowr2a.tracking.run_store import RunStore
 from flowr2a.training.planners import planner_kind
+from flowr2a.training.random_state import RandomState
 
 
 def fit(cfg, module, data, run_dir: Path, ckpt_path, callbacks) -> None:
@@ -34,7 +35,12 @@ def fit(cfg, module, data, run_dir: Path, ckpt_path, callbacks) -> None:
         reload_dataloaders_every_n_epochs=1,  # each epoch's loaders carry the draws of its stage
         default_root_dir=run_dir,
         logger=logger_for(cfg, run_dir),
-        callbacks=[ModelCheckpoint(dirpath=run_dir / "checkpoints", save_last=True), *callbacks],
+        # RandomState first: its state must be the generators' as they stand when the checkpoint is written.
+        callbacks=[
+            RandomState(),
+            ModelCheckpoint(dirpath=run_dir / "checkpoints", save_last=True),
+            *callbacks,
+        ],
     )
     trainer.fit(module, datamodule=data, ckpt_path=ckpt_path)
     if trainer.interrupted or trainer.current_epoch < module.total_epochs:
@@ -57,7 +63,21 @@ def train_or_reuse(cfg, module, data, record: RunRecord, callbacks):
         unfinished = (
             store.unfinished_checkpoint(fp) if cfg.tracking.resume_unfinished and not cfg.resume else None
         )
-        return train_here(cfg, module, data, record, unfinished, callbacks)
+        return train_here(cfg, module, data, record, unfinished and resumable(*unfinished), callbacks)
+
+
+def resumable(source: dict, last: Path) -> tuple[dict, Path] | None:
+    """A cut-off run's newest checkpoint that can be read: its last.ckpt, else the newest epoch checkpoint
+    beside it; None (train from the start) when none can. Each one passed over is named."""
+    epochs = sorted((p for p in last.parent.glob("*.ckpt") if p != last), key=lambda p: p.stat().st_mtime)
+    for checkpoint in [last, *reversed(epochs)]:
+        try:
+            check_readable(checkpoint)
+            return source, checkpoint
+        except ValueError as error:
+            print(f"not resuming from {checkpoint}: {error}")
+    print(f"run {source['run_id']} left no readable checkpoint: training from the start")
+    return None
 
 
 def reuse(cfg, module, data, record: RunRecord, source: dict, checkpoint: Path):
@@ -98,10 +118,11 @@ def remove_unrecorded(run_dir: Path) -> None:
 def run_tracked(cfg: DictConfig, run_dir: Path, overrides: list[str], callbacks=()) -> dict:
     """One tracked run (train or reuse, then evaluate); returns its record. Bad input fails before the
     record is made; anything that fails after it is recorded (`failed`, with the traceback) and re-raised."""
-    if cfg.threads:
-        torch.set_num_threads(int(cfg.threads))
-    L.seed_everything(int(cfg.seed), workers=True)  # the seed also draws the model's initial weights
     try:
+        check_run_knobs(cfg)  # seed and threads are used before the objects are built
+        if cfg.threads:
+            torch.set_num_threads(int(cfg.threads))
+        L.seed_everything(int(cfg.seed), workers=True)  # the seed also draws the model's initial weights
         job, module, data, sampling, evaluation = build(cfg, overrides)
         store = RunStore(Path(cfg.tracking.root).resolve())  # reads (and checks) every record first
         fingerprints = {
@@ -116,7 +137,10 @@ def run_tracked(cfg: DictConfig, run_dir: Path, overrides: list[str], callbacks=
         print(f"skipped: run {done['run_id']} already did this ({done['dir']})")
         remove_unrecorded(run_dir)  # no second folder per skipped run
         return done
+    for run_id in store.mark_dead():
+        print(f"run {run_id} had died (killed, or its machine lost): recorded as failed")
     record = RunRecord.create(run_dir, cfg, overrides, fingerprints)
+    record.start_heartbeat()
     try:
         with torch.random.fork_rng():  # a run that labels its data trains exactly like one that finds it
             data.prepare_data()

@@ -9,6 +9,7 @@ import contextlib
 import dataclasses
 import multiprocessing
 import os
+import time
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
@@ -28,6 +29,7 @@ from flowr2a.data.store import (
     differing_keys,
     ensure_manifest,
     ensure_sharding,
+    open_shard,
     open_split,
     store_path,
 )
@@ -199,9 +201,15 @@ def label_shard(
     ensure_sharding(path / split, num_logs, shard)
     writer = ShardWriter(path / split, shard, logs)
     if writer.is_finished():
-        print(f"{split} {shard.name}: finished earlier, kept ({writer.final})")
-        writer.remove_leftovers()
-        return path
+        problem = shard_problem(writer.final, field_specs(job, len(vocab)), fp, job.data.verify_checksums)
+        if problem is None:
+            print(f"{split} {shard.name}: finished earlier, kept ({writer.final})")
+            writer.remove_leftovers()
+            return path
+        aside = writer.final.with_name(f"{writer.final.name}.damaged-{time.strftime('%Y%m%d-%H%M%S')}")
+        writer.final.rename(aside)  # kept for inspection, never deleted
+        print(f"{split} {shard.name}: {problem}; moved to {aside}, labeling it again")
+        writer = ShardWriter(path / split, shard, logs)
     pending = writer.pending_logs()
     if len(pending) < len(logs):
         print(
@@ -221,10 +229,21 @@ def label_shard(
     return path
 
 
+def shard_problem(shard_dir: Path, specs: dict, fingerprint: str, checksum: bool) -> str | None:
+    """Why a finished shard cannot be used (a missing, truncated or changed field file), or None."""
+    try:
+        open_shard(shard_dir, specs, fingerprint, checksum)
+    except StoreError as error:
+        return str(error)
+    return None
+
+
 def ensure_labeled(job: LabelJob, vocab_cfg: VocabConfig, splits, num_workers: int = 1) -> Path:
     """Label whatever is missing of `splits` in this process (every shard of the split's recorded sharding,
     or one shard for a new split) — what a first training run calls before it loads data."""
     path = store_path(job.data.root, store_fingerprint(job, vocab_cfg))
+    if labeled_already(path, splits):
+        return path  # read without a lock: a labeled store on read-only storage serves runs as it is
     with LabelPool(num_workers) as pool:
         for split in splits:
             record = path / split / "sharding.json"
@@ -232,6 +251,21 @@ def ensure_labeled(job: LabelJob, vocab_cfg: VocabConfig, splits, num_workers: i
             for index in range(count):
                 label_shard(job, vocab_cfg, split, ShardSpec(index, count), pool=pool)
     return path
+
+
+def labeled_already(path: Path, splits) -> bool:
+    """Whether the store at `path` has its manifest, vocabulary and every shard of `splits` finished, read
+    without a lock or a write. Their content is verified when a split is opened (`open_store_split`)."""
+    if not (path / "manifest.json").is_file() or not (path / "vocabulary.npy").is_file():
+        return False
+    for split in splits:
+        record = path / split / "sharding.json"
+        if not record.is_file():
+            return False
+        count = read_json(record, "sharding record")["num_shards"]
+        if not all((path / split / ShardSpec(i, count).name / "shard.json").is_file() for i in range(count)):
+            return False
+    return True
 
 
 def available_cores() -> int:

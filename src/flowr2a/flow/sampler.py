@@ -66,6 +66,8 @@ class SamplingConfig:
             raise ValueError(f"sampling.num_steps={self.num_steps} must be >= 1")
         if self.num_proposals < 1:
             raise ValueError(f"sampling.num_proposals={self.num_proposals} must be >= 1")
+        if not self.cfg_scale >= 0.0:  # also NaN
+            raise ValueError(f"sampling.cfg_scale={self.cfg_scale} must be >= 0 (0: the null branch alone)")
         if not 0.0 <= self.t_min <= self.t_max <= 1.0:
             raise ValueError(
                 f"sampling.t_min={self.t_min}, sampling.t_max={self.t_max}: need 0 <= t_min <= t_max <= 1"

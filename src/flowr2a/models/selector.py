@@ -61,6 +61,16 @@ def check_weights(weights: dict[str, float]) -> None:
     unknown = set(weights) - set(WEIGHTED)
     if unknown:
         raise ValueError(f"score weights {sorted(unknown)} are not weighted metrics; allowed: {WEIGHTED}")
+    bad = {
+        k: w
+        for k, w in weights.items()
+        if isinstance(w, bool) or not isinstance(w, (int, float)) or not w >= 0
+    }
+    if bad or not any(w > 0 for w in weights.values()):
+        raise ValueError(
+            f"score weights {bad or weights}: each must be a number >= 0 and at least one > 0 (they weight the "
+            "log-scores of the selector's aggregation)"
+        )
 
 
 def waypoint_grid(xy: Tensor, x_range: tuple[float, float], y_range: tuple[float, float]) -> Tensor:

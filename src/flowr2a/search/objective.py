@@ -16,10 +16,12 @@ import optuna
 import torch
 from hydra import compose, initialize_config_dir
 
+from flowr2a.app.build import build
 from flowr2a.app.tracked_run import run_tracked
 from flowr2a.flow.sampler import num_euler_steps
 from flowr2a.search.definition import SearchDefinition
 from flowr2a.search.space import SearchSpace
+from flowr2a.search.study import DEFINITION_ERROR
 from flowr2a.tracking.run_dirs import new_run_id
 
 CONF = Path(__file__).resolve().parents[3] / "conf"
@@ -45,13 +47,43 @@ def trial_overrides(definition: SearchDefinition, params: dict, extra: list[str]
     return [*definition.overrides, *extra, *drawn, f"tracking.grid=search_{definition.name}"]
 
 
-def make_objective(definition: SearchDefinition, extra: list[str]):
-    """objective(trial) -> the objective values, each trial one tracked run."""
+class DefinitionError(ValueError):
+    """A trial's drawn config that the configuration refuses before any work: the definition is wrong."""
+
+
+def checked_trial(definition: SearchDefinition, params: dict, extra: list[str]):
+    """(overrides, config) of a trial, composed and built (every config checked) before any work; a key
+    the config lacks or a value it refuses is a DefinitionError naming the search and the values."""
+    overrides = trial_overrides(definition, params, extra)
+    try:
+        cfg = compose_trial(overrides)
+        build(cfg, overrides)
+    except Exception as error:  # Hydra's composition errors and every config check mean the same here
+        drawn = ", ".join(f"{k}={v}" for k, v in params.items())
+        raise DefinitionError(f"search {definition.name}: the config refuses {drawn}: {error}") from error
+    return overrides, cfg
+
+
+def check_space(definition: SearchDefinition, extra: list[str]) -> None:
+    """Every corner of the space (`SearchSpace.corners`: both ends of each range, every choice) composes
+    and passes the config checks, before the first trial: a misspelled key or a range past a knob's
+    bounds stops the search here, with no trial spent."""
+    for corner in SearchSpace(definition.space).corners():
+        checked_trial(definition, corner, extra)
+
+
+def make_objective(definition: SearchDefinition, extra: list[str], stream: int = 0):
+    """objective(trial) -> the objective values, each trial one tracked run; `stream`: the sampler stream
+    of this worker (kept in each trial, `search.py --sampler-stream` replays it)."""
     space = SearchSpace(definition.space)
 
     def objective(trial: optuna.Trial):
-        overrides = trial_overrides(definition, space.suggest(trial), extra)
-        cfg = compose_trial(overrides)
+        try:
+            overrides, cfg = checked_trial(definition, space.suggest(trial), extra)
+        except (DefinitionError, ValueError) as error:  # ValueError: a range bounded by a drawn value
+            trial.set_user_attr(DEFINITION_ERROR, str(error)[:2000])
+            raise
+        trial.set_user_attr("sampler_stream", stream)
         run_dir = Path(cfg.tracking.root).resolve() / "sweeps" / definition.name / new_run_id()
         callbacks = []
         if definition.pruning.kind != "none":

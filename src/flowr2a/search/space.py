@@ -95,6 +95,25 @@ class SearchSpace:
     def keys(self) -> list[str]:
         return [p.key for p in self.parameters]
 
+    def corners(self) -> list[dict]:
+        """The settings whose configs must all be valid before a trial runs: every parameter at its low end,
+        every one at its high end (a bound naming an earlier key takes that key's value in the same corner),
+        and each categorical choice with the others at their low ends."""
+        ends = [self._corner(lambda p, low, high: low), self._corner(lambda p, low, high: high)]
+        for parameter in self.parameters:
+            for choice in parameter.choices or ():
+                ends.append({**ends[0], parameter.key: choice})
+        return ends
+
+    def _corner(self, pick) -> dict:
+        drawn: dict = {}
+        for p in self.parameters:
+            if p.type == "categorical":
+                drawn[p.key] = p.choices[0]
+            else:
+                drawn[p.key] = pick(p, _bound(p.key, p.low, drawn), _bound(p.key, p.high, drawn))
+        return drawn
+
     def suggest(self, trial: optuna.Trial) -> dict:
         """{key: value} drawn in the listed order (a bound may name an earlier key)."""
         drawn: dict = {}

@@ -1,7 +1,7 @@
 """The study: persistent storage, a trial budget shared by restarts and workers, and the worker loop.
 
 Budget. `n_trials` counts every trial that ran or runs: complete, pruned, failed by an error, running or
-waiting. A trial whose worker died (its heartbeat stopped for `grace_s`) is failed by Optuna and re-queued
+waiting; not a trial whose drawn config was refused before any work (a bad definition spends no budget). A trial whose worker died (its heartbeat stopped for `grace_s`) is failed by Optuna and re-queued
 with the same parameters (`RetryHeartbeatStaleTrialCallback`); the failed copy no longer counts, its retry does.
 So a restarted search continues the count, and a killed trial is neither lost nor counted twice. (A worker
 killed in the instant between creating a trial and its first heartbeat leaves a trial Optuna cannot tell
@@ -15,6 +15,7 @@ machines when the run store is on shared storage whose locks reach every node (f
 from __future__ import annotations
 
 import contextlib
+import secrets
 import time
 import warnings
 from pathlib import Path
@@ -29,6 +30,7 @@ from flowr2a.search.definition import SearchDefinition
 # Heartbeats and trial retries are marked experimental in Optuna; they are the documented way to recover
 # the trials of killed workers, which a resumable search needs.
 warnings.filterwarnings("ignore", category=optuna.exceptions.ExperimentalWarning)
+DEFINITION_ERROR = "definition_error"  # user attribute of a trial whose drawn config was refused before work
 
 
 def default_storage(definition: SearchDefinition, root: Path) -> str:
@@ -54,9 +56,15 @@ def open_storage(url: str, definition: SearchDefinition) -> RDBStorage:
         raise ValueError(f"storage {url!r} cannot be opened: {type(error).__name__}: {error}") from error
 
 
+def new_stream() -> int:
+    """A process-unique sampler stream: two commands on one study (several machines, or two terminals) must
+    not replay each other's draws, whatever their trial counts and worker indices."""
+    return secrets.randbelow(2**31)
+
+
 def make_sampler(definition: SearchDefinition, stream: int = 0) -> optuna.samplers.BaseSampler:
-    """The search's sampler, seeded per `stream`: a restarted search or a second worker must not replay the
-    draws of the first (a replayed draw would only find its finished run again)."""
+    """The search's sampler, seeded from the study's seed and `stream` (each trial keeps its stream as the
+    user attribute `sampler_stream`: `search.py --sampler-stream` replays a process's draws)."""
     seed = definition.seed * 1_000_003 + stream
     if definition.sampler == "random":
         return optuna.samplers.RandomSampler(seed=seed)
@@ -76,8 +84,8 @@ def make_pruner(definition: SearchDefinition) -> optuna.pruners.BasePruner:
     return optuna.pruners.NopPruner()
 
 
-def load_study(definition: SearchDefinition, storage: RDBStorage, worker: int = 0) -> optuna.Study:
-    """The study (created on first use); its sampler's stream is set by the trials so far and the worker."""
+def load_study(definition: SearchDefinition, storage: RDBStorage, stream: int = 0) -> optuna.Study:
+    """The study (created on first use), its sampler seeded with `stream` (`new_stream` per process)."""
     directions = [o.direction for o in definition.objectives]
     study = optuna.create_study(
         storage=storage, study_name=definition.name, directions=directions, load_if_exists=True,
@@ -87,16 +95,22 @@ def load_study(definition: SearchDefinition, storage: RDBStorage, worker: int = 
         raise ValueError(
             f"study {definition.name!r} in this storage has other directions: {study.directions}"
         )
-    study.sampler = make_sampler(definition, stream=1000 * len(study.get_trials(deepcopy=False)) + worker)
+    study.sampler = make_sampler(definition, stream)
     return study
 
 
 def budget_used(study: optuna.Study) -> int:
-    """Trials that count toward the budget (see the module docstring)."""
+    """Trials that count toward the budget (see the module docstring): not a dead worker's trial that was
+    retried, nor one whose parameters the configuration refused before any work (`DEFINITION_ERROR`)."""
     trials = study.get_trials(deepcopy=False)
     # A retry's history lists every trial it replaces (the original and earlier retries that died too).
     retried = {n for t in trials for n in RetryHeartbeatStaleTrialCallback.retry_history(t)}
-    return sum(1 for t in trials if t.state != TrialState.FAIL or t.number not in retried)
+    refused = {t.number for t in trials if t.state == TrialState.FAIL and DEFINITION_ERROR in t.user_attrs}
+    return sum(
+        1
+        for t in trials
+        if (t.state != TrialState.FAIL or t.number not in retried) and t.number not in refused
+    )
 
 
 def fail_running(study: optuna.Study, storage: RDBStorage) -> list[int]:

@@ -209,6 +209,8 @@ def score_sets(
 ) -> list[ScoreResult]:
     """Several trajectory sets of one scene, each scored exactly as its own `score` call would score it (EP
     normalised over that set, ep_safe's maximum within it), all simulated and checked in one batch."""
+    if not isinstance(scene, Scene):
+        raise TypeError(f"scene must be a flowr2a.world.scene.Scene; got {type(scene).__name__}")
     config = config or ScorerConfig()
     sets = [validate_poses(t) for t in sets]
     previous_states = [None] * len(sets) if previous_states is None else list(previous_states)

@@ -17,6 +17,7 @@ import json
 import os
 import socket
 import sys
+import threading
 import traceback
 from pathlib import Path
 
@@ -36,9 +37,15 @@ def utc_now() -> str:
     return dt.datetime.now(dt.timezone.utc).isoformat(timespec="microseconds")
 
 
+HEARTBEAT_S = 60.0  # a running record's `heartbeat` is refreshed this often ...
+STALE_S = 5 * HEARTBEAT_S  # ... and a run whose heartbeat is older than this is dead (any host)
+
+
 class RunRecord:
     def __init__(self, path: Path, data: dict):
         self.path, self.data = path, data
+        self._lock = threading.Lock()  # the heartbeat thread and the run both rewrite the record
+        self._beating = threading.Event()
 
     @classmethod
     def create(cls, run_dir: Path, cfg: DictConfig, overrides: list[str], fingerprints: dict) -> RunRecord:
@@ -75,9 +82,26 @@ class RunRecord:
         return cls(path, data)
 
     def update(self, **fields) -> None:
-        self.data.update(fields)
-        text = json.dumps(self.data, indent=2).encode()
-        write_atomically(self.path, lambda f: f.write(text))
+        with self._lock:
+            self.data.update(fields)
+            text = json.dumps(self.data, indent=2).encode()
+            write_atomically(self.path, lambda f: f.write(text))
+
+    def start_heartbeat(self, interval_s: float = HEARTBEAT_S) -> None:
+        """Refresh `heartbeat` every `interval_s` while the run lives (a daemon thread: it dies with the
+        process, which is the point), so that a reader elsewhere can tell a killed run (`is_dead`)."""
+        self.update(heartbeat=utc_now())
+
+        def beat():
+            while not self._beating.wait(interval_s):
+                if self.data.get("status") != "running":
+                    return
+                self.update(heartbeat=utc_now())
+
+        threading.Thread(target=beat, name=f"heartbeat {self.path.parent.name}", daemon=True).start()
+
+    def stop_heartbeat(self) -> None:
+        self._beating.set()
 
     def finish(self, metrics: dict[str, float], scene_metrics: dict[str, np.ndarray] | None = None) -> None:
         """`done` with the metrics; `scene_metrics` (per-scene columns) go to SCENE_METRICS beside the
@@ -87,12 +111,43 @@ class RunRecord:
             np.savez_compressed(buffer, **scene_metrics)
             write_atomically(self.path.parent / SCENE_METRICS, lambda f: f.write(buffer.getvalue()))
             self.data["scene_metrics"] = SCENE_METRICS
+        self.stop_heartbeat()
         self.update(status="done", ended=utc_now(), metrics=metrics)
 
     def fail(self, error: BaseException, status: str = "failed") -> None:
+        self.stop_heartbeat()
         text = "".join(traceback.format_exception(type(error), error, error.__traceback__))
         self.update(
             status=status,
             ended=utc_now(),
             error={"type": type(error).__name__, "message": str(error), "traceback": text},
         )
+
+
+def is_dead(record: dict, now: dt.datetime | None = None) -> str | None:
+    """Why a `running` record's process is gone, or None while it may live: its pid is not running on this
+    host, or its heartbeat stopped more than STALE_S ago (a record without one: the pid test only)."""
+    if record.get("status") != "running":
+        return None
+    if (
+        record.get("host") == socket.gethostname()
+        and record.get("pid")
+        and not _pid_alive(int(record["pid"]))
+    ):
+        return f"its process {record['pid']} on {record['host']} is not running"
+    beat = record.get("heartbeat")
+    if beat:
+        age = ((now or dt.datetime.now(dt.timezone.utc)) - dt.datetime.fromisoformat(beat)).total_seconds()
+        if age > STALE_S:
+            return f"its heartbeat stopped {age:.0f} s ago (at {beat}, on {record.get('host')})"
+    return None
+
+
+def _pid_alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # another user's process: alive
+        return True
+    return True

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import pandas as pd
 
-from flowr2a.tracking.run_record import RECORD_NAME, STATUSES
+from flowr2a.tracking.run_record import RECORD_NAME, STATUSES, RunRecord, is_dead, utc_now
 
 REQUIRED = ("run_id", "status", "started", "training_fingerprint", "run_fingerprint", "config")
 
@@ -53,6 +53,22 @@ class RunStore:
             for record in map(read_record, paths):
                 records.setdefault(record["run_id"], record)
         self.records = sorted(records.values(), key=lambda r: r["started"])
+
+    def mark_dead(self) -> list[str]:
+        """Record every `running` run whose process is gone (`is_dead`) as `failed` with the reason, so it
+        is not mistaken for a live one; returns their run ids. Its checkpoint stays for a resume."""
+        marked = []
+        for record in self.records:
+            reason = is_dead(record)
+            if reason:
+                data = {k: v for k, v in record.items() if k != "dir"}
+                error = {"type": "Killed", "message": f"the run died: {reason}", "traceback": ""}
+                RunRecord(Path(record["dir"]) / RECORD_NAME, data).update(
+                    status="failed", error=error, ended=utc_now()
+                )
+                record.update(status="failed", error=error)
+                marked.append(record["run_id"])
+        return marked
 
     def frame(self) -> pd.DataFrame:
         """One row per run: the record's fields, `config.<key path>` and `metrics.<name>` columns."""
