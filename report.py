@@ -14,7 +14,7 @@ The runs come from the run store and from the report's committed evidence (`<out
 per-scene metrics of every run the report uses, refreshed after each report), so a fresh clone without the
 run store reproduces the committed report. An entry that would show more missing runs than the one already
 there is not replaced (the old one is kept and named); a report that finds no run at all writes nothing and
-exits with 2. `claims.md` answers the paper's claims by the rule of `flowr2a/reports/claims.py`.
+exits non-zero. `claims.md` answers the paper's claims by the rule of `flowr2a/reports/claims.py`.
 """
 
 from __future__ import annotations

@@ -26,6 +26,7 @@ ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))
 
 from flowr2a.data.pipeline import available_cores  # noqa: E402
+from flowr2a.data.store_files import exclusive  # noqa: E402
 from flowr2a.search.definition import SWEEPS, available, load_definition  # noqa: E402
 from flowr2a.search.export import export_study  # noqa: E402
 from flowr2a.search.objective import check_space, compose_trial, make_objective  # noqa: E402
@@ -81,7 +82,10 @@ def setup(args, worker_index: int = 0):
         compose_trial([*definition.overrides, *extra]).tracking.root
     ).resolve()
     url = args.storage or default_storage(definition, root)
-    study = load_study(definition, open_storage(url, definition), args.stream + worker_index)
+    # Two commands creating one storage at once race on its schema tables (SQLite: "UNIQUE constraint
+    # failed: alembic_version"): create or open it under the study's lock.
+    with exclusive(root / "sweeps" / f"{definition.name}.lock"):
+        study = load_study(definition, open_storage(url, definition), args.stream + worker_index)
     return definition, extra, root, url, study
 
 
