@@ -139,8 +139,8 @@ def check_readable(path: Path) -> None:
         checkpoint = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as error:  # torch's unpickling and zip errors differ by the kind of damage
         raise ValueError(
-            f"checkpoint {path} cannot be read as a Lightning checkpoint ({type(error).__name__}: "
-            f"{str(error)[:200]}); give the last.ckpt of a run that finished training"
+            f"checkpoint {path} cannot be read as a Lightning checkpoint (torch.load: {type(error).__name__}); "
+            "give the last.ckpt of a run that finished training"
         ) from None
     hparams = checkpoint.get("hyper_parameters") if isinstance(checkpoint, dict) else None
     if (
