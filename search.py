@@ -117,7 +117,7 @@ def main(argv=None) -> None:
         if args.workers > 1 and not study.get_trials(deepcopy=False):
             args_first = argparse.Namespace(**{**vars(args), "trials": 1})
             # The first trial alone, on every core: a model the others reuse is trained once.
-            worker(args_first, available_cores(), 0)
+            worker(args_first, available_cores(), args.workers)  # a stream of its own: no worker replays it
         context = multiprocessing.get_context("spawn")
         ready = context.Barrier(args.workers) if args.workers > 1 else None
         others = [
