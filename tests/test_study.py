@@ -5,10 +5,12 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import subprocess
+import sys
 
 import pytest
 import torch
-from conftest import TINY_RUN, composed, run_script
+from conftest import ROOT, TINY_RUN, composed, run_script
 
 from flowr2a.app.build import build_data, load_trained
 from flowr2a.evaluation.evaluate import EvaluationPoint, evaluate_planner, evaluate_points
@@ -98,4 +100,21 @@ def test_points_evaluated_in_one_pass_equal_their_own_evaluations(tiny_run):
     scenes = together[1].scene_metrics  # one column per metric, the scenes in split order
     assert scenes["scene_index"].tolist() == list(range(len(data.datasets["test"])))
     for key in ("selected@all/pdms", "oracle/pdms", "anchor/pdms"):
-        assert scenes[key].shape == (4,) and float(scenes[key].mean()) == pytest.approx(together[1].metrics[key])
+        assert scenes[key].shape == (4,) and float(scenes[key].mean()) == pytest.approx(
+            together[1].metrics[key]
+        )
+
+
+def test_a_fresh_process_builds_a_grid_point_that_uses_a_resolver(tmp_path):
+    """`python -m flowr2a.app.point_runs` composes its points in a process of its own: objective_balance's
+    `s_max: ${add:...}` must resolve there too (it failed the paper study's default-model evaluations)."""
+    code = (
+        "from hydra import compose, initialize_config_dir\n"
+        "from flowr2a.app.build import build_data\n"
+        f"with initialize_config_dir({str(ROOT / 'conf')!r}, version_base=None):\n"
+        f"    cfg = compose('config', overrides=['grid=objective_balance', 'sampling.s_min=0.8', 'data.root={tmp_path}'])\n"
+        "print(build_data(cfg)[2].s_max)\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
+    assert result.returncode == 0, result.stderr[-2000:]
+    assert result.stdout.strip().splitlines()[-1] == "0.85"

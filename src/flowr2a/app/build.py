@@ -16,6 +16,7 @@ from flowr2a.data.pipeline import available_cores, job_from_config
 from flowr2a.evaluation.proposal_metrics import EvaluationConfig
 from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.reward_encoder import RewardVariant
+from flowr2a.tracking import run_dirs  # noqa: F401  (the resolvers configs use: ${add:...} of some grids)
 from flowr2a.training.datamodule import DenseRewardDataModule
 from flowr2a.training.planners import PLANNER_CLASSES, check_overrides, planner_kind, planner_module
 from flowr2a.training.stages import StagesConfig
