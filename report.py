@@ -26,6 +26,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))
 
+from flowr2a.data.store_files import StoreError  # noqa: E402
 from flowr2a.reports import claims  # noqa: E402
 from flowr2a.reports.catalogue import PLANNERS, TABLES, param  # noqa: E402
 from flowr2a.reports.entries import FIGURES, report_grids  # noqa: E402
@@ -203,7 +204,12 @@ def main(argv=None) -> None:
             kept.append(f"{file} ({why}: the report's version kept)")
             entries.append((file, None, None, None))
             continue
-        write(out)
+        try:
+            write(out)
+        except StoreError as error:  # a BEV figure needs the labeled scenes: not on every machine
+            kept.append(f"{file} (cannot be drawn here: {str(error)[:160]}: the report's version kept)")
+            entries.append((file, None, None, None))
+            continue
         entries.append((file, grid, shows, status or missing_line(results)))
     claim_grids = claims.claim_grids()
     if any(g in args.grids for g in claim_grids):
