@@ -116,7 +116,8 @@ def claim_grids() -> tuple[str, ...]:
 def answer(claim: Claim, results_of) -> Answer:
     """The claim's verdict from the grids' results (`results_of(grid) -> GridResults`)."""
     sides = [(results_of(side.grid), side) for side in (claim.a, claim.b)]
-    cells = [results.cell(_setting(results, side), side.metric, 100.0) for results, side in sides]
+    settings = [_setting(results, side) for results, side in sides]
+    cells = [results.cell(setting, side.metric, 100.0) for setting, (results, side) in zip(settings, sides)]
     seeds = (len(cells[0].values), len(cells[1].values))
     if any(c.missing for c in cells):
         return Answer(claim, "missing", seeds=seeds)
@@ -124,7 +125,7 @@ def answer(claim: Claim, results_of) -> Answer:
     if any(c.scenes is None for c in cells) or cells[0].scenes.shape[1] != cells[1].scenes.shape[1]:
         return Answer(claim, "no per-scene data", *means, seeds=seeds)
     a, b = cells[0].scenes, cells[1].scenes
-    difference = paired_difference(a, b, seeds_paired=_same_models(sides))
+    difference = paired_difference(a, b, seeds_paired=_same_models(sides, settings))
     half, needed = scenes_for_half_width(a, b, TARGET_HALF_WIDTH)
     return Answer(claim, verdict(claim, difference), *means, difference, seeds, a.shape[1], half, needed)
 
@@ -149,13 +150,16 @@ def _setting(results: GridResults, side: Side) -> tuple:
     return matches[0]
 
 
-def _same_models(sides) -> bool:
+def _same_models(sides, settings) -> bool:
     """Whether each seed's run on both sides evaluates the same trained model (an inference-only change)."""
-    fingerprints = []
-    for results, side in sides:
-        setting = _setting(results, side)
-        records = [r for p, r in results.records.items() if p.params == setting and r is not None]
-        fingerprints.append([r["training_fingerprint"] for r in records])
+    fingerprints = [
+        [
+            r["training_fingerprint"]
+            for p, r in results.records.items()
+            if p.params == setting and r is not None
+        ]
+        for (results, _), setting in zip(sides, settings)
+    ]
     return fingerprints[0] == fingerprints[1] and len(fingerprints[0]) > 0
 
 

@@ -23,16 +23,20 @@ BOOTSTRAP_SEED = 0
 BOOTSTRAP_RESAMPLES = 999
 
 
+def _percentile_ci(samples: tuple, statistic, paired: bool) -> tuple[float, float]:
+    """The 95 % percentile CI of `statistic(*samples)` by scipy's bootstrap, with the module's fixed seed."""
+    result = stats.bootstrap(
+        samples, statistic, vectorized=False, paired=paired, n_resamples=BOOTSTRAP_RESAMPLES,
+        confidence_level=0.95, method="percentile", random_state=np.random.default_rng(BOOTSTRAP_SEED),
+    )  # fmt: skip
+    return float(result.confidence_interval.low), float(result.confidence_interval.high)
+
+
 def scene_ci(per_scene: np.ndarray, statistic) -> tuple[float, float]:
     """95 % CI of `statistic(rows)` over the rows (scenes) of `per_scene`, resampled with every row whole
     (the columns of one scene stay paired)."""
     scenes = np.arange(len(per_scene))
-    result = stats.bootstrap(
-        (scenes,), lambda idx: statistic(per_scene[idx.astype(int)]), vectorized=False, paired=True,
-        n_resamples=BOOTSTRAP_RESAMPLES, confidence_level=0.95, method="percentile",
-        random_state=np.random.default_rng(BOOTSTRAP_SEED),
-    )  # fmt: skip
-    return float(result.confidence_interval.low), float(result.confidence_interval.high)
+    return _percentile_ci((scenes,), lambda idx: statistic(per_scene[idx.astype(int)]), paired=True)
 
 
 def seed_scene_ci(matrix: np.ndarray) -> tuple[float, float]:
@@ -47,17 +51,7 @@ def seed_scene_ci(matrix: np.ndarray) -> tuple[float, float]:
         samples, statistic = (seeds, scenes), lambda s, c: matrix[np.ix_(s.astype(int), c.astype(int))].mean()
     else:  # one seed: only the scenes vary
         samples, statistic = (scenes,), lambda c: matrix[:, c.astype(int)].mean()
-    result = stats.bootstrap(
-        samples,
-        statistic,
-        vectorized=False,
-        paired=False,
-        n_resamples=BOOTSTRAP_RESAMPLES,
-        confidence_level=0.95,
-        method="percentile",
-        random_state=np.random.default_rng(BOOTSTRAP_SEED),
-    )
-    return float(result.confidence_interval.low), float(result.confidence_interval.high)
+    return _percentile_ci(samples, statistic, paired=False)
 
 
 @dataclass(frozen=True)
@@ -107,11 +101,7 @@ def _unpaired_seed_ci(a: np.ndarray, b: np.ndarray) -> tuple[float, float]:
         return a[np.ix_(rows[0], columns)].mean() - b[np.ix_(rows[1], columns)].mean()
 
     samples = (*(np.arange(len(side)) for side in resampled), np.arange(a.shape[1]))
-    result = stats.bootstrap(
-        samples, statistic, vectorized=False, paired=False, n_resamples=BOOTSTRAP_RESAMPLES,
-        confidence_level=0.95, method="percentile", random_state=np.random.default_rng(BOOTSTRAP_SEED),
-    )  # fmt: skip
-    return float(result.confidence_interval.low), float(result.confidence_interval.high)
+    return _percentile_ci(samples, statistic, paired=False)
 
 
 def probability_of_improvement(a: np.ndarray, b: np.ndarray, seeds_paired: bool = False) -> float:
