@@ -7,6 +7,7 @@ python search.py steps_pareto                       # multi-objective: PDMS vers
 python search.py cfg_sampling --storage postgresql://user@host/db   # many machines on one study
 python search.py cfg_sampling --export-only          # the report of the study as it stands
 python search.py cfg_sampling -- tracking.root=/shared/runs data.root=/shared/data   # overrides of every trial
+optuna-dashboard sqlite:///outputs/runs/sweeps/cfg_sampling.db    # the study in a browser (the ui extra)
 
 Re-running the command continues the study: finished trials are kept, the budget (`n_trials`) counts
 them, and trials of killed workers are re-run with their parameters. The best parameters, the trials table
@@ -133,6 +134,7 @@ def main(argv=None) -> None:
     out_dir = Path(args.report_dir) if args.report_dir else ROOT / "reports" / "sweeps" / definition.name
     summary = export_study(load_study(definition, open_storage(url, definition)), definition, out_dir)
     print(f"{summary['trials']} -> {out_dir}; best: {summary['best'][:3]}")
+    print(f"browse: optuna-dashboard {url}   (pip install -e \".[ui]\"); the trials' runs: python runs.py mlflow")
 
 
 if __name__ == "__main__":

@@ -1,1 +1,1 @@
-kind: csv  # csv | tensorboard (lightning.pytorch.loggers)
+kind: csv  # csv | tensorboard | mlflow (lightning.pytorch.loggers)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.util
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -71,17 +72,36 @@ def build(cfg: DictConfig, overrides: list[str] = ()):
             "stages.stage2_epochs (the Trainer runs their sum)"
         )
     check_overrides(planner_kind(cfg), list(overrides))
+    check_logger(cfg)
     job, data, sampling, evaluation = build_data(cfg)
     return job, planner_module(cfg), data, sampling, evaluation
 
 
+LOGGERS = {"csv": None, "tensorboard": "tensorboard", "mlflow": "mlflow"}  # kind -> module it needs
+
+
+def check_logger(cfg: DictConfig) -> None:
+    """A logger kind we know whose library is installed, before any data is labeled."""
+    kind = cfg.logger.get("kind")
+    if kind not in LOGGERS:
+        raise ValueError(f"logger.kind={kind!r}; allowed: {', '.join(map(repr, LOGGERS))}")
+    if LOGGERS[kind] and importlib.util.find_spec(LOGGERS[kind]) is None:
+        extra = "ui" if kind == "mlflow" else kind
+        raise ValueError(f"logger={kind} needs {LOGGERS[kind]}: pip install -e \".[{extra}]\"")
+
+
 def logger_for(cfg: DictConfig, run_dir: Path):
-    kind = cfg.logger.kind
-    if kind == "csv":
-        return L.pytorch.loggers.CSVLogger(run_dir, name="logs")
+    """The run's Lightning logger(s). logger=mlflow keeps the CSV log in the run folder beside it (the run
+    folder stays complete without MLflow; the export draws its curves from it)."""
+    check_logger(cfg)
+    kind, csv = cfg.logger.kind, L.pytorch.loggers.CSVLogger(run_dir, name="logs")
     if kind == "tensorboard":
         return L.pytorch.loggers.TensorBoardLogger(run_dir, name="logs")
-    raise ValueError(f"logger.kind={kind!r}; allowed: 'csv', 'tensorboard'")
+    if kind == "mlflow":
+        from flowr2a.tracking.mlflow_logger import mlflow_logger
+
+        return [csv, mlflow_logger(cfg, run_dir)]
+    return csv
 
 
 @contextmanager

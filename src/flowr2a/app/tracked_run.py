@@ -158,4 +158,8 @@ def run_tracked(cfg: DictConfig, run_dir: Path, overrides: list[str], callbacks=
         raise
     finally:
         data.scene_pool.close()
+        if cfg.logger.kind == "mlflow":
+            from flowr2a.tracking.mlflow_logger import mirror_run
+
+            mirror_run(cfg, run_dir)
     return record.data

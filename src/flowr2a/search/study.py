@@ -96,6 +96,11 @@ def load_study(definition: SearchDefinition, storage: RDBStorage, stream: int = 
             f"study {definition.name!r} in this storage has other directions: {study.directions}"
         )
     study.sampler = make_sampler(definition, stream)
+    names = [o.metric for o in definition.objectives]
+    if study.metric_names != names:  # optuna-dashboard labels the objectives with these, not "Objective 0"
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)  # stable in use since 3.2
+            study.set_metric_names(names)
     return study
 
 

@@ -15,6 +15,7 @@ import pandas as pd
 from flowr2a.tracking.run_record import RECORD_NAME, STATUSES, RunRecord, is_dead, utc_now
 
 REQUIRED = ("run_id", "status", "started", "training_fingerprint", "run_fingerprint", "config")
+MLFLOW_DIR = "mlflow"  # <root>/mlflow: the store's MLflow mirror, whose artifacts hold copies of run.json
 
 
 class CorruptRecordError(ValueError):
@@ -50,6 +51,7 @@ class RunStore:
         records: dict[str, dict] = {}
         for folder in (self.root, *map(Path, more)):
             paths = sorted(folder.glob(f"**/{RECORD_NAME}")) if folder.is_dir() else []
+            paths = [p for p in paths if p.relative_to(folder).parts[0] != MLFLOW_DIR]
             for record in map(read_record, paths):
                 records.setdefault(record["run_id"], record)
         self.records = sorted(records.values(), key=lambda r: r["started"])

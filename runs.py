@@ -1,0 +1,102 @@
+"""The run store from the command line: list its runs, or mirror them into MLflow to browse and compare.
+
+python runs.py list                                  # every run: status, grid, cell, seed, model, PDMS
+python runs.py list --grid table4 --status failed    # only those
+python runs.py mlflow                                # every record -> sqlite:///outputs/runs/mlflow/mlflow.db
+python runs.py mlflow --root /shared/runs --uri http://tracking-host:5000
+mlflow ui --backend-store-uri sqlite:///outputs/runs/mlflow/mlflow.db      # then open http://127.0.0.1:5000
+optuna-dashboard sqlite:///outputs/runs/sweeps/cfg_sampling.db             # a search's study
+
+The export is idempotent (a second one updates what changed and duplicates nothing); `mlflow` and
+`optuna-dashboard` come with the UI extra: pip install -e ".[ui]".
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+sys.path.insert(0, str(ROOT))
+
+from flowr2a.tracking.run_store import CorruptRecordError, RunStore  # noqa: E402
+
+COLUMNS = [
+    "run_id",
+    "status",
+    "grid",
+    "cell",
+    "planner",
+    "seed",
+    "training.status",
+    "metrics.selected@all/pdms",
+]
+
+
+def arguments(argv=None) -> argparse.Namespace:
+    parser = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
+    parser.add_argument("command", choices=["list", "mlflow"])
+    parser.add_argument("--root", default="outputs/runs", help="the run store (tracking.root)")
+    parser.add_argument("--grid", default=None, help="only the runs of this grid (a search: search_<name>)")
+    parser.add_argument("--status", default=None, choices=["running", "done", "failed", "pruned"])
+    parser.add_argument("--uri", default=None, help="MLflow tracking URI (default: SQLite in the run store)")
+    return parser.parse_args(argv)
+
+
+def selected(args) -> list[dict]:
+    """The records asked for; a missing root, an unreadable record or an empty selection stops here."""
+    root = Path(args.root)
+    if not root.is_dir():
+        raise SystemExit(f"--root {root} is not a folder (the run store is tracking.root, e.g. outputs/runs)")
+    try:
+        records = RunStore(root).records
+    except CorruptRecordError as error:
+        raise SystemExit(str(error)) from None
+    chosen = [
+        r for r in records
+        if (args.grid is None or r.get("grid") == args.grid) and (args.status is None or r["status"] == args.status)
+    ]  # fmt: skip
+    if not chosen:
+        grids = sorted({str(r.get("grid")) for r in records})
+        raise SystemExit(
+            f"no run under {root} with grid={args.grid} status={args.status} ({len(records)} runs; grids: {grids})"
+        )
+    return chosen
+
+
+def list_runs(records: list[dict]) -> None:
+    import pandas as pd
+
+    frame = pd.json_normalize([{k: v for k, v in r.items() if k not in ("config", "error")} for r in records])
+    print(frame.reindex(columns=COLUMNS).to_string(index=False))
+
+
+def export_mlflow(args, records: list[dict]) -> None:
+    if importlib.util.find_spec("mlflow") is None:
+        raise SystemExit('runs.py mlflow needs MLflow: pip install -e ".[ui]"')
+    from flowr2a.tracking.mlflow_mirror import artifact_root, default_uri, export_records, open_client
+
+    root = Path(args.root).resolve()
+    uri = args.uri or default_uri(root)
+    counts = export_records(records, open_client(uri), artifact_root(uri))
+    print(f"{len(records)} runs -> {uri}: " + ", ".join(f"{n} {what}" for what, n in sorted(counts.items())))
+    print(f"browse: mlflow ui --backend-store-uri {uri}")
+    for study in sorted((root / "sweeps").glob("*.db")):
+        print(f"search {study.stem}: optuna-dashboard sqlite:///{study}")
+
+
+def main(argv=None) -> None:
+    args = arguments(argv)
+    records = selected(args)
+    if args.command == "list":
+        list_runs(records)
+    else:
+        export_mlflow(args, records)
+
+
+if __name__ == "__main__":
+    main()

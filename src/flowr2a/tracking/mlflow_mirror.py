@@ -1,0 +1,305 @@
+"""The run store mirrored into MLflow, so that a grid's or a search's runs can be sorted, filtered and
+compared side by side in `mlflow ui`.
+
+One MLflow experiment per grid (a search's trials are the grid `search_<name>`; runs of no grid go to
+`runs`), one MLflow run per run record, found again by its tag `flowr2a.run_id`. A run holds:
+- params: the training knobs as `training.<key path>` and the inference knobs as `inference.<key path>`
+  (`flowr2a.tracking.knobs`), so the UI can filter on either kind;
+- metrics: the record's final metrics (latency per component included) at step 0, names made MLflow-safe
+  (`selected@all/pdms` -> `selected_all/pdms`), plus `time/train_s` and `time/evaluation_s`; and the
+  training curves, step by step: logged live by `logger=mlflow`, or replayed from the run's CSV log;
+- tags: status, seed, planner, cell, the two fingerprints, git revision and dirty flag, how the model came
+  about (`model`: trained / resumed / reused / continued, and `from_run`), the error of a failed run, and
+  the results table as the run's description;
+- artifacts: run.json, scene_metrics.npz, results.md and training_curves.png.
+
+MLflow's status follows the record: done -> FINISHED, failed -> FAILED, pruned -> KILLED, running ->
+RUNNING. The export is idempotent: a run whose record is unchanged since its last export (tag
+`flowr2a.record_digest`) is left alone, and an update logs only what the MLflow run lacks, so a second
+export never duplicates a run, a param or a metric value.
+"""
+
+from __future__ import annotations
+
+import datetime as dt
+import hashlib
+import json
+import math
+import re
+import tempfile
+from collections import Counter
+from collections.abc import Iterable
+from pathlib import Path
+
+import pandas as pd
+from mlflow import MlflowClient
+from mlflow.entities import Metric, Param, Run, RunTag
+from mlflow.utils.validation import MAX_METRICS_PER_BATCH, MAX_PARAM_VAL_LENGTH, MAX_PARAMS_TAGS_PER_BATCH
+from omegaconf import OmegaConf
+from tqdm import tqdm
+
+from flowr2a.data.store_files import exclusive
+from flowr2a.evaluation.evaluate import results_table
+from flowr2a.tracking.knobs import split_knobs
+from flowr2a.tracking.run_record import RECORD_NAME, SCENE_METRICS
+from flowr2a.tracking.run_store import MLFLOW_DIR
+from flowr2a.viz.training_curves import INDEX_COLUMNS, draw_training_curves, read_log
+
+RUN_ID_TAG = "flowr2a.run_id"
+DIGEST_TAG = "flowr2a.record_digest"
+CURVES_TAG = "flowr2a.curves"  # "lightning" (logged live) or "csv" (replayed by an export)
+NO_GRID = "runs"
+STATUS = {"running": "RUNNING", "done": "FINISHED", "failed": "FAILED", "pruned": "KILLED"}
+MAX_TAG_CHARS = 5000
+
+
+def default_uri(root: Path) -> str:
+    """The MLflow store of a run store: SQLite beside the runs (one file; safe for parallel jobs)."""
+    return f"sqlite:///{(Path(root) / MLFLOW_DIR / 'mlflow.db').resolve()}"
+
+
+def artifact_root(uri: str) -> Path | None:
+    """Where a SQLite store's runs keep their artifacts: `artifacts/` beside its database file, so the
+    store is one folder; None for any other store (a tracking server has its own artifact store)."""
+    if not uri.startswith("sqlite:///"):
+        return None
+    return Path(uri.removeprefix("sqlite:///").partition("?")[0]).parent / "artifacts"
+
+
+def open_client(uri: str) -> MlflowClient:
+    """A client of `uri`. A SQLite store is opened (and on first use created) under a lock beside its file:
+    two processes creating it at once would race on its migrations, as Optuna's do."""
+    if not uri.startswith("sqlite:///"):
+        return MlflowClient(tracking_uri=uri)
+    database = Path(uri.removeprefix("sqlite:///").partition("?")[0])
+    database.parent.mkdir(parents=True, exist_ok=True)
+    with exclusive(database.with_name(f".{database.name}.lock")):
+        client = MlflowClient(tracking_uri=uri)
+        client.search_experiments(max_results=1)  # opens (and on first use creates) the store
+    return client
+
+
+def metric_name(name: str) -> str:
+    """An MLflow metric name: characters MLflow refuses (`@`) become `_`."""
+    return re.sub(r"[^/\w.\- :]", "_", name)
+
+
+def milliseconds(timestamp: str | None) -> int | None:
+    return None if timestamp is None else int(dt.datetime.fromisoformat(timestamp).timestamp() * 1000)
+
+
+def record_digest(record: dict) -> str:
+    """What an export mirrors of a record: the record itself and its artifacts' sizes."""
+    data = {k: v for k, v in record.items() if k not in ("dir", "heartbeat")}
+    files = [(p.name, p.stat().st_size) for p in run_files(record)]
+    return hashlib.sha256(json.dumps([data, files], sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def run_files(record: dict) -> list[Path]:
+    folder = Path(record["dir"])
+    files = [folder / RECORD_NAME, folder / SCENE_METRICS, *sorted(folder.glob("logs/version_*/metrics.csv"))]
+    return [p for p in files if p.is_file()]
+
+
+def csv_log(record: dict) -> Path | None:
+    """The run's own CSV training log (a reused model has none: its curves are its source run's)."""
+    logs = sorted(Path(record["dir"]).glob("logs/version_*/metrics.csv"))
+    return logs[-1] if logs else None
+
+
+def knob_params(record: dict) -> dict[str, str]:
+    """`training.<path>` and `inference.<path>` -> value, as MLflow params (strings, at most its length)."""
+    training, inference = split_knobs(OmegaConf.create(record["config"]))
+    params = {}
+    for kind, knobs in (("training", training), ("inference", inference)):
+        for key, value in pd.json_normalize(knobs, sep=".").iloc[0].items():
+            text = json.dumps(value) if isinstance(value, (list, dict)) else str(value)
+            params[f"{kind}.{key}"] = text[:MAX_PARAM_VAL_LENGTH]
+    return params
+
+
+def final_metrics(record: dict) -> dict[str, float]:
+    metrics = {metric_name(k): float(v) for k, v in (record.get("metrics") or {}).items()}
+    training = record.get("training") or {}
+    if training.get("seconds") is not None:
+        metrics["time/train_s"] = float(training["seconds"])
+    if record.get("evaluation_seconds") is not None:
+        metrics["time/evaluation_s"] = float(record["evaluation_seconds"])
+    return metrics
+
+
+def record_tags(record: dict) -> dict[str, str]:
+    training, git = record.get("training") or {}, record.get("git") or {}
+    tags = {
+        RUN_ID_TAG: record["run_id"],
+        "status": record["status"],
+        "seed": str(record.get("seed")),
+        "planner": str(record.get("planner")),
+        "grid": str(record.get("grid")),
+        "cell": str(record.get("cell")),
+        "training_fingerprint": record["training_fingerprint"],
+        "run_fingerprint": record["run_fingerprint"],
+        "model": str(training.get("status")),  # trained | resumed | reused | continued
+        "from_run": str(training.get("from_run")),
+        "git.revision": str(git.get("revision")),
+        "git.dirty": str(git.get("dirty")),
+        "mlflow.source.git.commit": str(git.get("revision")),
+        "host": str(record.get("host")),
+        "overrides": " ".join(record.get("overrides") or []),
+        "run_dir": record["dir"],
+    }
+    if record.get("error"):
+        tags["error"] = f"{record['error']['type']}: {record['error']['message']}"
+    if record.get("metrics"):
+        tags["mlflow.note.content"] = results_table(record["metrics"], str(record.get("planner")))
+    return {k: v[:MAX_TAG_CHARS] for k, v in tags.items()}
+
+
+def run_name(record: dict) -> str:
+    """What the runs table shows: the cell (or planner), the seed and the end of the run id."""
+    return f"{record.get('cell') or record.get('planner')} seed={record.get('seed')} {record['run_id'][-8:]}"
+
+
+def same(shown: float | None, value: float) -> bool:
+    return shown is not None and (shown == value or (math.isnan(shown) and math.isnan(value)))
+
+
+def batches(items: list, size: int) -> Iterable[list]:
+    for start in range(0, len(items), size):
+        yield items[start : start + size]
+
+
+class Mirror:
+    """Finds or creates the MLflow run of each record, and brings it up to date with the record."""
+
+    def __init__(self, client: MlflowClient, artifacts: Path | None):
+        self.client, self.artifacts = client, artifacts
+        self.experiments: dict[str, str] = {}
+        self.known: dict[str, dict[str, Run]] = {}  # experiment id -> {record run id: MLflow run}
+
+    def experiment_id(self, name: str) -> str:
+        if name not in self.experiments:
+            experiment = self.client.get_experiment_by_name(name)
+            if experiment is None:
+                location = (self.artifacts / name).resolve().as_uri() if self.artifacts else None
+                # The kind tag opens the experiment on its runs table (MLflow 3 asks otherwise).
+                experiment_id = self.client.create_experiment(
+                    name,
+                    artifact_location=location,
+                    tags={"mlflow.experimentKind": "custom_model_development"},
+                )
+            else:
+                experiment_id = experiment.experiment_id
+            self.experiments[name] = experiment_id
+        return self.experiments[name]
+
+    def find(self, experiment_id: str, run_id: str) -> Run | None:
+        if experiment_id not in self.known:
+            runs = self.client.search_runs([experiment_id], max_results=50_000)
+            self.known[experiment_id] = {
+                r.data.tags[RUN_ID_TAG]: r for r in runs if RUN_ID_TAG in r.data.tags
+            }
+        return self.known[experiment_id].get(run_id)
+
+    def run_for(self, record: dict) -> tuple[str, bool]:
+        """The MLflow run id of this record, and whether it was created now."""
+        experiment_id = self.experiment_id(record.get("grid") or NO_GRID)
+        found = self.find(experiment_id, record["run_id"])
+        if found:
+            return found.info.run_id, False
+        run = self.client.create_run(
+            experiment_id,
+            start_time=milliseconds(record["started"]),
+            tags={RUN_ID_TAG: record["run_id"]},
+            run_name=run_name(record),
+        )
+        self.known[experiment_id][record["run_id"]] = run
+        return run.info.run_id, True
+
+    def export(self, record: dict) -> str:
+        """Bring the record's MLflow run up to date: 'created', 'updated' or 'unchanged'."""
+        digest = record_digest(record)
+        mlflow_id, created = self.run_for(record)
+        run = self.client.get_run(mlflow_id)
+        if run.data.tags.get(DIGEST_TAG) == digest:
+            return "unchanged"
+        self.log_params(mlflow_id, run, knob_params(record))
+        self.log_metrics(
+            mlflow_id, run, final_metrics(record), milliseconds(record["ended"] or record["started"])
+        )
+        curves = run.data.tags.get(CURVES_TAG)
+        if not curves and record["status"] != "running":  # a live run's CSV log is not whole yet
+            curves = self.replay_curves(mlflow_id, record)
+        self.log_artifacts(mlflow_id, record)
+        tags = {**record_tags(record), **({CURVES_TAG: curves} if curves else {})}
+        self.client.log_batch(mlflow_id, tags=[RunTag(k, v) for k, v in tags.items()])
+        self.set_status(mlflow_id, record)
+        self.client.set_tag(mlflow_id, DIGEST_TAG, digest)  # last: an export cut off before it is redone
+        return "created" if created else "updated"
+
+    def log_params(self, mlflow_id: str, run: Run, params: dict[str, str]) -> None:
+        """Only the params the run lacks (MLflow refuses to change a logged param; a record's knobs never
+        change)."""
+        new = [Param(k, v) for k, v in params.items() if k not in run.data.params]
+        for batch in batches(new, MAX_PARAMS_TAGS_PER_BATCH):
+            self.client.log_batch(mlflow_id, params=batch)
+
+    def log_metrics(self, mlflow_id: str, run: Run, metrics: dict[str, float], timestamp: int) -> None:
+        """Only values the run does not show yet (a re-export adds no point to a metric's history)."""
+        shown = run.data.metrics
+        new = [Metric(k, v, timestamp, 0) for k, v in metrics.items() if not same(shown.get(k), v)]
+        for batch in batches(new, MAX_METRICS_PER_BATCH):
+            self.client.log_batch(mlflow_id, metrics=batch)
+
+    def replay_curves(self, mlflow_id: str, record: dict) -> str | None:
+        """The CSV log's values as metric histories (step by step), once per run; 'csv' when replayed."""
+        path = csv_log(record)
+        if path is None:
+            return None
+        log, start = read_log(path), milliseconds(record["started"])
+        points = [
+            Metric(metric_name(column), float(value), start + int(row.step), int(row.step))
+            for row in log.itertuples(index=False)
+            for column, value in zip(log.columns, row)
+            if column not in INDEX_COLUMNS[1:] and pd.notna(value)
+        ]
+        for batch in batches(points, MAX_METRICS_PER_BATCH):
+            self.client.log_batch(mlflow_id, metrics=batch)
+        return "csv"
+
+    def log_artifacts(self, mlflow_id: str, record: dict) -> None:
+        """run.json, scene_metrics.npz, results.md and training_curves.png (each replaces its earlier copy)."""
+        folder = Path(record["dir"])
+        for path in (folder / RECORD_NAME, folder / SCENE_METRICS):
+            if path.is_file():
+                self.client.log_artifact(mlflow_id, str(path))
+        with tempfile.TemporaryDirectory() as scratch:
+            if record.get("metrics"):
+                table = Path(scratch) / "results.md"
+                table.write_text(results_table(record["metrics"], str(record.get("planner"))) + "\n")
+                self.client.log_artifact(mlflow_id, str(table))
+            log = csv_log(record)
+            if log is not None:
+                picture = Path(scratch) / "training_curves.png"
+                draw_training_curves(log, run_name(record)).savefig(picture, dpi=80)
+                self.client.log_artifact(mlflow_id, str(picture))
+
+    def set_status(self, mlflow_id: str, record: dict) -> None:
+        status = STATUS[record["status"]]
+        if status == "RUNNING":
+            self.client.update_run(mlflow_id, status=status)
+        else:
+            self.client.set_terminated(mlflow_id, status, end_time=milliseconds(record["ended"]))
+
+
+def export_records(records: list[dict], client: MlflowClient, artifacts: Path | None) -> Counter:
+    """Mirror every record (with a progress bar); counts of created / updated / unchanged runs."""
+    mirror, counts = Mirror(client, artifacts), Counter()
+    for record in tqdm(records, desc="mlflow export", unit="run"):
+        try:
+            counts[mirror.export(record)] += 1
+        except Exception as error:
+            raise RuntimeError(
+                f"exporting run {record['run_id']} ({record['dir']}) failed: {error}"
+            ) from error
+    return counts
