@@ -78,15 +78,17 @@ def list_runs(records: list[dict]) -> None:
 def export_mlflow(args, records: list[dict]) -> None:
     if importlib.util.find_spec("mlflow") is None:
         raise SystemExit('runs.py mlflow needs MLflow: pip install -e ".[ui]"')
-    from flowr2a.tracking.mlflow_mirror import artifact_root, default_uri, export_records, open_client
+    from flowr2a.tracking.mlflow_mirror import default_uri, export_records, open_client
 
     root = Path(args.root).resolve()
     uri = args.uri or default_uri(root)
-    counts = export_records(records, open_client(uri), artifact_root(uri))
+    counts, failures = export_records(records, open_client(uri), uri)
     print(f"{len(records)} runs -> {uri}: " + ", ".join(f"{n} {what}" for what, n in sorted(counts.items())))
     print(f"browse: mlflow ui --backend-store-uri {uri}")
     for study in sorted((root / "sweeps").glob("*.db")):
         print(f"search {study.stem}: optuna-dashboard sqlite:///{study}")
+    if failures:  # the others are exported: say which were not, and fail the command
+        raise SystemExit(f"{len(failures)} runs not exported:\n" + "\n".join(failures))
 
 
 def main(argv=None) -> None:

@@ -90,7 +90,8 @@ def test_mlflow_ui_lists_the_grid_with_a_metric_column_and_the_search(browsed, t
         shown = mlflow_show_columns(driver, ["selected_all/pdms", "selected_all/ep", "training.reward.name"])
         for record in grid.values():
             assert str(record["metrics"]["selected@all/pdms"])[:5] in shown
-        assert "selected_all/pdms" in shown and "score_only" in shown and "per_timestep" in shown
+        # The knob column: sigma_0's reward is per_timestep, which no run name says.
+        assert "selected_all/pdms" in shown and "training.reward" in shown and "per_timestep" in shown
         screenshot(driver, tmp_path, "mlflow_grid_runs.png")
         trials = [r for r in RunStore(root).records if r["grid"] == f"search_{SEARCH}"]
         assert len(trials) == 3
@@ -104,7 +105,9 @@ def test_optuna_dashboard_shows_the_study_and_its_trials(browsed, tmp_path):
     command = ["optuna-dashboard", storage, "--host", "127.0.0.1", "--port", str(port)]
     with serving(command, port, tmp_path / "optuna_dashboard.log") as url, chromium() as driver:
         page_showing(driver, f"{url}/dashboard", [SEARCH])
-        page_showing(driver, f"{url}/dashboard/studies/1", ["History", "Best Trial", "sampling.cfg_scale"])
+        # The objective is named by its metric (search.study.load_study sets the study's metric names).
+        study = ["History", "Best Trial", "sampling.cfg_scale", "selected@all/pdms"]
+        page_showing(driver, f"{url}/dashboard/studies/1", study)
         screenshot(driver, tmp_path, "optuna_dashboard_study.png")
         trials = page_showing(
             driver, f"{url}/dashboard/studies/1/trials", ["3 Trials", "Trial 2", "Best Trial"]

@@ -87,7 +87,7 @@ def check_logger(cfg: DictConfig) -> None:
         raise ValueError(f"logger.kind={kind!r}; allowed: {', '.join(map(repr, LOGGERS))}")
     if LOGGERS[kind] and importlib.util.find_spec(LOGGERS[kind]) is None:
         extra = "ui" if kind == "mlflow" else kind
-        raise ValueError(f"logger={kind} needs {LOGGERS[kind]}: pip install -e \".[{extra}]\"")
+        raise ValueError(f'logger={kind} needs {LOGGERS[kind]}: pip install -e ".[{extra}]"')
 
 
 def logger_for(cfg: DictConfig, run_dir: Path):
@@ -100,7 +100,7 @@ def logger_for(cfg: DictConfig, run_dir: Path):
     if kind == "mlflow":
         from flowr2a.tracking.mlflow_logger import mlflow_logger
 
-        return [csv, mlflow_logger(cfg, run_dir)]
+        return [csv, *filter(None, [mlflow_logger(cfg, run_dir)])]
     return csv
 
 

@@ -21,6 +21,7 @@ export never duplicates a run, a param or a metric value.
 
 from __future__ import annotations
 
+import contextlib
 import datetime as dt
 import hashlib
 import json
@@ -28,7 +29,7 @@ import math
 import re
 import tempfile
 from collections import Counter
-from collections.abc import Iterable
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 import pandas as pd
@@ -41,9 +42,9 @@ from tqdm import tqdm
 from flowr2a.data.store_files import exclusive
 from flowr2a.evaluation.evaluate import results_table
 from flowr2a.tracking.knobs import split_knobs
-from flowr2a.tracking.run_record import RECORD_NAME, SCENE_METRICS
+from flowr2a.tracking.run_record import RECORD_NAME, SCENE_METRICS, is_dead
 from flowr2a.tracking.run_store import MLFLOW_DIR
-from flowr2a.viz.training_curves import INDEX_COLUMNS, draw_training_curves, read_log
+from flowr2a.viz.training_curves import curve_groups, draw_training_curves, read_log
 
 RUN_ID_TAG = "flowr2a.run_id"
 DIGEST_TAG = "flowr2a.record_digest"
@@ -54,7 +55,8 @@ MAX_TAG_CHARS = 5000
 
 
 def default_uri(root: Path) -> str:
-    """The MLflow store of a run store: SQLite beside the runs (one file; safe for parallel jobs)."""
+    """The MLflow store of a run store: SQLite beside the runs (one file; enough for the parallel jobs of one
+    machine; on a cluster, use a tracking server: logger.tracking_uri=http://host:5000)."""
     return f"sqlite:///{(Path(root) / MLFLOW_DIR / 'mlflow.db').resolve()}"
 
 
@@ -66,16 +68,25 @@ def artifact_root(uri: str) -> Path | None:
     return Path(uri.removeprefix("sqlite:///").partition("?")[0]).parent / "artifacts"
 
 
-def open_client(uri: str) -> MlflowClient:
-    """A client of `uri`. A SQLite store is opened (and on first use created) under a lock beside its file:
-    two processes creating it at once would race on its migrations, as Optuna's do."""
+@contextlib.contextmanager
+def store_lock(uri: str) -> Iterator[None]:
+    """For a SQLite store, a file lock beside its database: the steps two processes must not interleave
+    (creating the tables, finding-or-creating an experiment or a record's run). A server serialises itself."""
     if not uri.startswith("sqlite:///"):
-        return MlflowClient(tracking_uri=uri)
+        yield
+        return
     database = Path(uri.removeprefix("sqlite:///").partition("?")[0])
     database.parent.mkdir(parents=True, exist_ok=True)
     with exclusive(database.with_name(f".{database.name}.lock")):
+        yield
+
+
+def open_client(uri: str) -> MlflowClient:
+    """A client of `uri`, the store opened (and on first use created) under `store_lock`: two processes
+    creating a SQLite store at once would race on its migrations, as Optuna's do."""
+    with store_lock(uri):
         client = MlflowClient(tracking_uri=uri)
-        client.search_experiments(max_results=1)  # opens (and on first use creates) the store
+        client.search_experiments(max_results=1)
     return client
 
 
@@ -101,21 +112,31 @@ def run_files(record: dict) -> list[Path]:
     return [p for p in files if p.is_file()]
 
 
-def csv_log(record: dict) -> Path | None:
-    """The run's own CSV training log (a reused model has none: its curves are its source run's)."""
+def csv_log(record: dict) -> pd.DataFrame | None:
+    """The run's own CSV training log, one row per (epoch, step), if it has any metric (a reused model has
+    none: its curves are its source run's)."""
     logs = sorted(Path(record["dir"]).glob("logs/version_*/metrics.csv"))
-    return logs[-1] if logs else None
+    log = read_log(logs[-1]) if logs else None
+    return log if log is not None and curve_groups(log.columns) else None
+
+
+def flat(knobs: dict, prefix: str) -> dict[str, object]:
+    """Nested config -> {"prefix.key.path": leaf}; lists are leaves."""
+    leaves = {}
+    for key, value in knobs.items():
+        if isinstance(value, dict) and value:
+            leaves.update(flat(value, f"{prefix}.{key}"))
+        else:
+            leaves[f"{prefix}.{key}"] = value
+    return leaves
 
 
 def knob_params(record: dict) -> dict[str, str]:
     """`training.<path>` and `inference.<path>` -> value, as MLflow params (strings, at most its length)."""
     training, inference = split_knobs(OmegaConf.create(record["config"]))
-    params = {}
-    for kind, knobs in (("training", training), ("inference", inference)):
-        for key, value in pd.json_normalize(knobs, sep=".").iloc[0].items():
-            text = json.dumps(value) if isinstance(value, (list, dict)) else str(value)
-            params[f"{kind}.{key}"] = text[:MAX_PARAM_VAL_LENGTH]
-    return params
+    leaves = {**flat(training, "training"), **flat(inference, "inference")}
+    text = {k: json.dumps(v) if isinstance(v, (list, dict)) else str(v) for k, v in leaves.items()}
+    return {k: v[:MAX_PARAM_VAL_LENGTH] for k, v in text.items()}
 
 
 def final_metrics(record: dict) -> dict[str, float]:
@@ -140,6 +161,7 @@ def record_tags(record: dict) -> dict[str, str]:
         "training_fingerprint": record["training_fingerprint"],
         "run_fingerprint": record["run_fingerprint"],
         "model": str(training.get("status")),  # trained | resumed | reused | continued
+        "dead": str(is_dead(record)),  # why a `running` record's process is gone (shown as FAILED)
         "from_run": str(training.get("from_run")),
         "git.revision": str(git.get("revision")),
         "git.dirty": str(git.get("dirty")),
@@ -170,14 +192,15 @@ def batches(items: list, size: int) -> Iterable[list]:
 
 
 class Mirror:
-    """Finds or creates the MLflow run of each record, and brings it up to date with the record."""
+    """Finds or creates the MLflow run of each record in the store at `uri`, and brings it up to date."""
 
-    def __init__(self, client: MlflowClient, artifacts: Path | None):
-        self.client, self.artifacts = client, artifacts
+    def __init__(self, client: MlflowClient, uri: str):
+        self.client, self.uri, self.artifacts = client, uri, artifact_root(uri)
         self.experiments: dict[str, str] = {}
         self.known: dict[str, dict[str, Run]] = {}  # experiment id -> {record run id: MLflow run}
 
     def experiment_id(self, name: str) -> str:
+        """Found or created (under `store_lock`, as `run_for` calls it)."""
         if name not in self.experiments:
             experiment = self.client.get_experiment_by_name(name)
             if experiment is None:
@@ -194,25 +217,35 @@ class Mirror:
         return self.experiments[name]
 
     def find(self, experiment_id: str, run_id: str) -> Run | None:
+        """The record's MLflow run: from the experiment's runs read once, else asked for by its tag (a live
+        logger may have created it since)."""
         if experiment_id not in self.known:
             runs = self.client.search_runs([experiment_id], max_results=50_000)
             self.known[experiment_id] = {
                 r.data.tags[RUN_ID_TAG]: r for r in runs if RUN_ID_TAG in r.data.tags
             }
+        if run_id not in self.known[experiment_id]:
+            tagged = self.client.search_runs(
+                [experiment_id], f"tags.`{RUN_ID_TAG}` = '{run_id}'", max_results=1
+            )
+            if tagged:
+                self.known[experiment_id][run_id] = tagged[0]
         return self.known[experiment_id].get(run_id)
 
     def run_for(self, record: dict) -> tuple[str, bool]:
-        """The MLflow run id of this record, and whether it was created now."""
-        experiment_id = self.experiment_id(record.get("grid") or NO_GRID)
-        found = self.find(experiment_id, record["run_id"])
-        if found:
-            return found.info.run_id, False
-        run = self.client.create_run(
-            experiment_id,
-            start_time=milliseconds(record["started"]),
-            tags={RUN_ID_TAG: record["run_id"]},
-            run_name=run_name(record),
-        )
+        """The MLflow run id of this record, and whether it was created now. Under `store_lock`: a training's
+        logger and an export (or two jobs of a grid) never create the same run or experiment twice."""
+        with store_lock(self.uri):
+            experiment_id = self.experiment_id(record.get("grid") or NO_GRID)
+            found = self.find(experiment_id, record["run_id"])
+            if found:
+                return found.info.run_id, False
+            run = self.client.create_run(
+                experiment_id,
+                start_time=milliseconds(record["started"]),
+                tags={RUN_ID_TAG: record["run_id"]},
+                run_name=run_name(record),
+            )
         self.known[experiment_id][record["run_id"]] = run
         return run.info.run_id, True
 
@@ -224,15 +257,12 @@ class Mirror:
         if run.data.tags.get(DIGEST_TAG) == digest:
             return "unchanged"
         self.log_params(mlflow_id, run, knob_params(record))
-        self.log_metrics(
-            mlflow_id, run, final_metrics(record), milliseconds(record["ended"] or record["started"])
-        )
-        curves = run.data.tags.get(CURVES_TAG)
-        if not curves and record["status"] != "running":  # a live run's CSV log is not whole yet
-            curves = self.replay_curves(mlflow_id, record)
+        ended = milliseconds(record.get("ended") or record["started"])
+        self.log_metrics(mlflow_id, run, final_metrics(record), ended)
+        if not run.data.tags.get(CURVES_TAG) and record["status"] != "running":  # a live CSV is not whole
+            self.replay_curves(mlflow_id, record)
         self.log_artifacts(mlflow_id, record)
-        tags = {**record_tags(record), **({CURVES_TAG: curves} if curves else {})}
-        self.client.log_batch(mlflow_id, tags=[RunTag(k, v) for k, v in tags.items()])
+        self.client.log_batch(mlflow_id, tags=[RunTag(k, v) for k, v in record_tags(record).items()])
         self.set_status(mlflow_id, record)
         self.client.set_tag(mlflow_id, DIGEST_TAG, digest)  # last: an export cut off before it is redone
         return "created" if created else "updated"
@@ -251,21 +281,27 @@ class Mirror:
         for batch in batches(new, MAX_METRICS_PER_BATCH):
             self.client.log_batch(mlflow_id, metrics=batch)
 
-    def replay_curves(self, mlflow_id: str, record: dict) -> str | None:
-        """The CSV log's values as metric histories (step by step), once per run; 'csv' when replayed."""
-        path = csv_log(record)
-        if path is None:
-            return None
-        log, start = read_log(path), milliseconds(record["started"])
+    def replay_curves(self, mlflow_id: str, record: dict) -> None:
+        """The CSV log's values as metric histories, step by step: the (metric, step) points the run lacks
+        (a live logger cut off may have logged some), then the tag that they are there."""
+        log = csv_log(record)
+        if log is None:
+            return
+        start, columns = milliseconds(record["started"]), [c for c in log.columns if c != "step"]  # epoch too
+        have = {
+            (m.key, m.step)
+            for column in columns
+            for m in self.client.get_metric_history(mlflow_id, metric_name(column))
+        }
+        long = log.melt(id_vars=["step"], value_vars=columns, var_name="column").dropna(subset=["value"])
         points = [
-            Metric(metric_name(column), float(value), start + int(row.step), int(row.step))
-            for row in log.itertuples(index=False)
-            for column, value in zip(log.columns, row)
-            if column not in INDEX_COLUMNS[1:] and pd.notna(value)
+            Metric(metric_name(column), float(value), start + int(step), int(step))
+            for step, column, value in long.itertuples(index=False)
+            if (metric_name(column), int(step)) not in have
         ]
         for batch in batches(points, MAX_METRICS_PER_BATCH):
             self.client.log_batch(mlflow_id, metrics=batch)
-        return "csv"
+        self.client.set_tag(mlflow_id, CURVES_TAG, "csv")
 
     def log_artifacts(self, mlflow_id: str, record: dict) -> None:
         """run.json, scene_metrics.npz, results.md and training_curves.png (each replaces its earlier copy)."""
@@ -285,21 +321,21 @@ class Mirror:
                 self.client.log_artifact(mlflow_id, str(picture))
 
     def set_status(self, mlflow_id: str, record: dict) -> None:
-        status = STATUS[record["status"]]
+        """The record's status; a `running` record whose process is gone (`is_dead`) shows as FAILED."""
+        status = "FAILED" if is_dead(record) else STATUS[record["status"]]
         if status == "RUNNING":
             self.client.update_run(mlflow_id, status=status)
         else:
-            self.client.set_terminated(mlflow_id, status, end_time=milliseconds(record["ended"]))
+            self.client.set_terminated(mlflow_id, status, end_time=milliseconds(record.get("ended")))
 
 
-def export_records(records: list[dict], client: MlflowClient, artifacts: Path | None) -> Counter:
-    """Mirror every record (with a progress bar); counts of created / updated / unchanged runs."""
-    mirror, counts = Mirror(client, artifacts), Counter()
+def export_records(records: list[dict], client: MlflowClient, uri: str) -> tuple[Counter, list[str]]:
+    """Mirror every record (with a progress bar): counts of created / updated / unchanged runs, and one
+    line per record that could not be exported (the others are exported all the same)."""
+    mirror, counts, failures = Mirror(client, uri), Counter(), []
     for record in tqdm(records, desc="mlflow export", unit="run"):
         try:
             counts[mirror.export(record)] += 1
         except Exception as error:
-            raise RuntimeError(
-                f"exporting run {record['run_id']} ({record['dir']}) failed: {error}"
-            ) from error
-    return counts
+            failures.append(f"{record['run_id']} ({record['dir']}): {type(error).__name__}: {error}")
+    return counts, failures

@@ -19,8 +19,11 @@ INDEX_COLUMNS = ("epoch", "step")
 
 def read_log(csv_path: Path) -> pd.DataFrame:
     """The CSV log with one row per (epoch, step): Lightning writes each logging call as its own row, with
-    the other columns empty."""
-    log = pd.read_csv(csv_path)
+    the other columns empty. An empty file (a run killed before its first log) has no rows."""
+    try:
+        log = pd.read_csv(csv_path)
+    except pd.errors.EmptyDataError:
+        return pd.DataFrame(columns=list(INDEX_COLUMNS))
     return log.groupby(list(INDEX_COLUMNS), as_index=False).first()
 
 
@@ -33,8 +36,8 @@ def curve_groups(columns) -> dict[str, list[str]]:
     return groups
 
 
-def draw_training_curves(csv_path: Path, title: str) -> Figure:
-    log = read_log(csv_path)
+def draw_training_curves(log: pd.DataFrame, title: str) -> Figure:
+    """`log` as `read_log` gives it, with at least one metric column."""
     groups = curve_groups(log.columns)
     figure = Figure(figsize=(4.0 * min(len(groups), 3), 3.0 * -(-len(groups) // 3)), layout="constrained")
     FigureCanvasAgg(figure)
