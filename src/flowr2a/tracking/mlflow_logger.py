@@ -62,13 +62,13 @@ def mlflow_logger(cfg: DictConfig, run_dir: Path) -> RecordMLFlowLogger | None:
     uri = store_uri(cfg)
     try:
         client = open_client(uri)
-        mlflow_id, _ = Mirror(client, uri).run_for(read_record(run_dir / RECORD_NAME))
+        run, _ = Mirror(client, uri).run_for(read_record(run_dir / RECORD_NAME))
     except Exception as error:
         print(
             f"warning: no live MLflow logging for {run_dir.name} ({type(error).__name__}: {error}); CSV only"
         )
         return None
-    return RecordMLFlowLogger(tracking_uri=uri, run_id=mlflow_id)
+    return RecordMLFlowLogger(tracking_uri=uri, run_id=run.info.run_id)
 
 
 def mirror_run(cfg: DictConfig, run_dir: Path) -> None:

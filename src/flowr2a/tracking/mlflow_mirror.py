@@ -232,14 +232,14 @@ class Mirror:
                 self.known[experiment_id][run_id] = tagged[0]
         return self.known[experiment_id].get(run_id)
 
-    def run_for(self, record: dict) -> tuple[str, bool]:
-        """The MLflow run id of this record, and whether it was created now. Under `store_lock`: a training's
-        logger and an export (or two jobs of a grid) never create the same run or experiment twice."""
+    def run_for(self, record: dict) -> tuple[Run, bool]:
+        """The MLflow run of this record (as last read), and whether it was created now. Under `store_lock`:
+        a training's logger and an export (or two jobs of a grid) never create one run or experiment twice."""
         with store_lock(self.uri):
             experiment_id = self.experiment_id(record.get("grid") or NO_GRID)
             found = self.find(experiment_id, record["run_id"])
             if found:
-                return found.info.run_id, False
+                return found, False
             run = self.client.create_run(
                 experiment_id,
                 start_time=milliseconds(record["started"]),
@@ -247,15 +247,16 @@ class Mirror:
                 run_name=run_name(record),
             )
         self.known[experiment_id][record["run_id"]] = run
-        return run.info.run_id, True
+        return run, True
 
     def export(self, record: dict) -> str:
         """Bring the record's MLflow run up to date: 'created', 'updated' or 'unchanged'."""
         digest = record_digest(record)
-        mlflow_id, created = self.run_for(record)
-        run = self.client.get_run(mlflow_id)
-        if run.data.tags.get(DIGEST_TAG) == digest:
+        run, created = self.run_for(record)
+        if run.data.tags.get(DIGEST_TAG) == digest:  # as the experiment's runs were read: no query per run
             return "unchanged"
+        mlflow_id = run.info.run_id
+        run = self.client.get_run(mlflow_id)  # what it holds now, to log only what it lacks
         self.log_params(mlflow_id, run, knob_params(record))
         ended = milliseconds(record.get("ended") or record["started"])
         self.log_metrics(mlflow_id, run, final_metrics(record), ended)
