@@ -8,13 +8,13 @@ One MLflow experiment per grid (a search's trials are the grid `search_<name>`; 
 - metrics: the record's final metrics (latency per component included) at step 0, names made MLflow-safe
   (`selected@all/pdms` -> `selected_all/pdms`), plus `time/train_s` and `time/evaluation_s`; and the
   training curves, step by step: logged live by `logger=mlflow`, or replayed from the run's CSV log;
-- tags: status, seed, planner, cell, the two fingerprints, git revision and dirty flag, how the model came
-  about (`model`: trained / resumed / reused / continued, and `from_run`), the error of a failed run, and
-  the results table as the run's description;
+- tags: status, seed, planner, grid, cell, the two fingerprints, git revision and dirty flag, how the model
+  came about (`model`: trained / resumed / reused / continued, and `from_run`), the error of a failed run,
+  and the results table as the run's description;
 - artifacts: run.json, scene_metrics.npz, results.md and training_curves.png.
 
 MLflow's status follows the record: done -> FINISHED, failed -> FAILED, pruned -> KILLED, running ->
-RUNNING. The export is idempotent: a run whose record is unchanged since its last export (tag
+RUNNING (FAILED, with the tag `dead`, once its process is gone). The export is idempotent: a run whose record is unchanged since its last export (tag
 `flowr2a.record_digest`) is left alone, and an update logs only what the MLflow run lacks, so a second
 export never duplicates a run, a param or a metric value.
 """
