@@ -47,32 +47,27 @@ def arguments(argv=None) -> argparse.Namespace:
     return parser.parse_args(argv)
 
 
-def selected(args) -> list[dict]:
-    """The records asked for; a missing root, an unreadable record or an empty selection stops here."""
+def selected(args) -> RunStore:
+    """The store with only the records asked for; a missing root, an unreadable record or an empty
+    selection stops here."""
     root = Path(args.root)
     if not root.is_dir():
         raise SystemExit(f"--root {root} is not a folder (the run store is tracking.root, e.g. outputs/runs)")
     try:
-        records = RunStore(root).records
+        store = RunStore(root)
     except CorruptRecordError as error:
         raise SystemExit(str(error)) from None
-    chosen = [
-        r for r in records
+    everything = store.records
+    store.records = [
+        r for r in everything
         if (args.grid is None or r.get("grid") == args.grid) and (args.status is None or r["status"] == args.status)
     ]  # fmt: skip
-    if not chosen:
-        grids = sorted({str(r.get("grid")) for r in records})
+    if not store.records:
+        grids = sorted({str(r.get("grid")) for r in everything})
         raise SystemExit(
-            f"no run under {root} with grid={args.grid} status={args.status} ({len(records)} runs; grids: {grids})"
+            f"no run under {root} with grid={args.grid} status={args.status} ({len(everything)} runs; grids: {grids})"
         )
-    return chosen
-
-
-def list_runs(records: list[dict]) -> None:
-    import pandas as pd
-
-    frame = pd.json_normalize([{k: v for k, v in r.items() if k not in ("config", "error")} for r in records])
-    print(frame.reindex(columns=COLUMNS).to_string(index=False))
+    return store
 
 
 def export_mlflow(args, records: list[dict]) -> None:
@@ -93,11 +88,11 @@ def export_mlflow(args, records: list[dict]) -> None:
 
 def main(argv=None) -> None:
     args = arguments(argv)
-    records = selected(args)
+    store = selected(args)
     if args.command == "list":
-        list_runs(records)
+        print(store.frame().reindex(columns=COLUMNS).to_string(index=False))
     else:
-        export_mlflow(args, records)
+        export_mlflow(args, store.records)
 
 
 if __name__ == "__main__":

@@ -49,6 +49,11 @@ TINY_RUN = [
     "threads=1",
 ]
 
+# The tiny job without what the single-proposal preset of a grid sets (the command line would win), and a
+# two-cell Table 4 grid of it (two trainings).
+TINY_SINGLE = [o for o in TINY_RUN if not o.startswith(("stages.stage2_epochs", "sampling.num_proposals"))]
+TINY_GRID = ["-m", "grid=table4", "seed=0", "cell=reward_score_only,sigma_0"]
+
 
 def composed(*overrides: str):
     """conf/config.yaml composed with `overrides`, as train.py composes it (each call gets its own copy of

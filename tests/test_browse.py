@@ -13,7 +13,7 @@ from pathlib import Path
 import pytest
 import yaml
 from browser import chromium, free_port, missing_browser, mlflow_show_columns, page_showing, serving
-from conftest import ROOT, TINY_RUN, copy_run_store, run_script
+from conftest import ROOT, TINY_GRID, TINY_RUN, TINY_SINGLE, copy_run_store, run_script
 
 from flowr2a.tracking.run_store import RunStore
 
@@ -28,8 +28,6 @@ from flowr2a.tracking.mlflow_mirror import default_uri  # noqa: E402
 sys.path.insert(0, str(ROOT))
 import runs  # noqa: E402
 
-GRID = ["-m", "grid=table4", "seed=0", "cell=reward_score_only,sigma_0"]
-TINY_SINGLE = [o for o in TINY_RUN if not o.startswith(("stages.stage2_epochs", "sampling.num_proposals"))]
 SEARCH = "tiny_cfg"
 
 
@@ -38,7 +36,7 @@ def browsed(tiny_run, tmp_path_factory):
     """A run store with the shared tiny run, a two-cell grid trained with logger=mlflow, and a three-trial
     inference-only search on the tiny run's model, mirrored into MLflow by `runs.py mlflow`."""
     root = copy_run_store(tiny_run.runs, tmp_path_factory.mktemp("browse") / "runs")
-    grid = run_script("train.py", *GRID, "logger=mlflow", f"tracking.root={root}", f"data.root={tiny_run.data}",
+    grid = run_script("train.py", *TINY_GRID, "logger=mlflow", f"tracking.root={root}", f"data.root={tiny_run.data}",
                       *TINY_SINGLE)  # fmt: skip
     assert grid.returncode == 0, grid.stderr[-3000:]
     sweeps = root.parent / "sweeps"

@@ -15,17 +15,13 @@ import lightning as L
 import pandas as pd
 import pytest
 import torch
-from conftest import ROOT, TINY_RUN, composed, run_script
+from conftest import ROOT, TINY_GRID, TINY_RUN, TINY_SINGLE, composed, run_script
 
 from flowr2a.tracking.run_record import is_dead
 from flowr2a.tracking.run_store import RunStore
 
 sys.path.insert(0, str(ROOT))
 import train
-
-GRID = ["-m", "grid=table4", "seed=0", "cell=reward_score_only,sigma_0"]
-# The tiny job without what the single-proposal preset of the grid sets (the command line would win).
-TINY_SINGLE = [o for o in TINY_RUN if not o.startswith(("stages.stage2_epochs", "sampling.num_proposals"))]
 
 
 def train_args(root: Path, data: Path, *extra: str) -> list[str]:
@@ -34,9 +30,9 @@ def train_args(root: Path, data: Path, *extra: str) -> list[str]:
 
 @pytest.fixture(scope="module")
 def grid(tiny_data, tmp_path_factory):
-    """A run store holding the two cells of GRID (two trainings), and the data root."""
+    """A run store holding the two cells of TINY_GRID (two trainings), and the data root."""
     root = tmp_path_factory.mktemp("runs")
-    result = run_script("train.py", *train_args(root, tiny_data, *GRID))
+    result = run_script("train.py", *train_args(root, tiny_data, *TINY_GRID))
     assert result.returncode == 0, result.stderr[-3000:]
     return root, tiny_data
 
@@ -69,7 +65,7 @@ def test_tiny_grid_leaves_complete_records(grid):
 def test_rerunning_a_grid_skips_its_finished_runs(grid):
     root, data = grid
     before = sorted(p.parent.name for p in root.glob("**/run.json"))
-    result = run_script("train.py", *train_args(root, data, *GRID))
+    result = run_script("train.py", *train_args(root, data, *TINY_GRID))
     assert result.returncode == 0, result.stderr[-3000:]
     assert result.stdout.count("skipped: run") == 2
     assert sorted(p.parent.name for p in root.glob("**/run.json")) == before

@@ -10,7 +10,7 @@ import sys
 
 import pytest
 import torch
-from conftest import ROOT, TINY_RUN, composed, run_script
+from conftest import ROOT, TINY_RUN, TINY_SINGLE, composed, run_script
 
 from flowr2a.app.build import build_data, load_trained
 from flowr2a.evaluation.evaluate import EvaluationPoint, evaluate_planner, evaluate_points
@@ -20,7 +20,6 @@ from flowr2a.training.planners import PLANNER_CLASSES
 
 # The cfg grid (7 CFG scales x 3 seeds on Table 4's per-timestep model) narrowed to seed 0 on tiny data:
 # one training, then its 6 other points in one evaluation process.
-TINY_SINGLE = [o for o in TINY_RUN if not o.startswith(("stages.stage2_epochs", "sampling.num_proposals"))]
 
 
 @pytest.fixture(scope="module")

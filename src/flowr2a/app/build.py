@@ -94,13 +94,14 @@ def logger_for(cfg: DictConfig, run_dir: Path):
     """The run's Lightning logger(s). logger=mlflow keeps the CSV log in the run folder beside it (the run
     folder stays complete without MLflow; the export draws its curves from it)."""
     check_logger(cfg)
-    kind, csv = cfg.logger.kind, L.pytorch.loggers.CSVLogger(run_dir, name="logs")
-    if kind == "tensorboard":
+    if cfg.logger.kind == "tensorboard":
         return L.pytorch.loggers.TensorBoardLogger(run_dir, name="logs")
-    if kind == "mlflow":
+    csv = L.pytorch.loggers.CSVLogger(run_dir, name="logs")
+    if cfg.logger.kind == "mlflow":
         from flowr2a.tracking.mlflow_logger import mlflow_logger
 
-        return [csv, *filter(None, [mlflow_logger(cfg, run_dir)])]
+        live = mlflow_logger(cfg, run_dir)  # None when MLflow cannot be reached: the CSV log alone
+        return [csv, live] if live else csv
     return csv
 
 

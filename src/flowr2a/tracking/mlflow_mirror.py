@@ -260,9 +260,10 @@ class Mirror:
         self.log_params(mlflow_id, run, knob_params(record))
         ended = milliseconds(record.get("ended") or record["started"])
         self.log_metrics(mlflow_id, run, final_metrics(record), ended)
-        if not run.data.tags.get(CURVES_TAG) and record["status"] != "running":  # a live CSV is not whole
-            self.replay_curves(mlflow_id, record)
-        self.log_artifacts(mlflow_id, record)
+        log = csv_log(record)
+        if log is not None and not run.data.tags.get(CURVES_TAG) and record["status"] != "running":
+            self.replay_curves(mlflow_id, log, milliseconds(record["started"]))  # a live CSV is not whole
+        self.log_artifacts(mlflow_id, record, log)
         self.client.log_batch(mlflow_id, tags=[RunTag(k, v) for k, v in record_tags(record).items()])
         self.set_status(mlflow_id, record)
         self.client.set_tag(mlflow_id, DIGEST_TAG, digest)  # last: an export cut off before it is redone
@@ -282,13 +283,11 @@ class Mirror:
         for batch in batches(new, MAX_METRICS_PER_BATCH):
             self.client.log_batch(mlflow_id, metrics=batch)
 
-    def replay_curves(self, mlflow_id: str, record: dict) -> None:
-        """The CSV log's values as metric histories, step by step: the (metric, step) points the run lacks
-        (a live logger cut off may have logged some), then the tag that they are there."""
-        log = csv_log(record)
-        if log is None:
-            return
-        start, columns = milliseconds(record["started"]), [c for c in log.columns if c != "step"]  # epoch too
+    def replay_curves(self, mlflow_id: str, log: pd.DataFrame, start: int) -> None:
+        """The CSV log's values as metric histories, step by step (timestamps from the run's `start`): the
+        (metric, step) points the run lacks (a live logger cut off may have logged some), then the tag that
+        they are there."""
+        columns = [c for c in log.columns if c != "step"]  # epoch too
         have = {
             (m.key, m.step)
             for column in columns
@@ -304,8 +303,9 @@ class Mirror:
             self.client.log_batch(mlflow_id, metrics=batch)
         self.client.set_tag(mlflow_id, CURVES_TAG, "csv")
 
-    def log_artifacts(self, mlflow_id: str, record: dict) -> None:
-        """run.json, scene_metrics.npz, results.md and training_curves.png (each replaces its earlier copy)."""
+    def log_artifacts(self, mlflow_id: str, record: dict, log: pd.DataFrame | None) -> None:
+        """run.json, scene_metrics.npz, results.md and training_curves.png of the CSV `log` (each replaces
+        its earlier copy)."""
         folder = Path(record["dir"])
         for path in (folder / RECORD_NAME, folder / SCENE_METRICS):
             if path.is_file():
@@ -315,7 +315,6 @@ class Mirror:
                 table = Path(scratch) / "results.md"
                 table.write_text(results_table(record["metrics"], str(record.get("planner"))) + "\n")
                 self.client.log_artifact(mlflow_id, str(table))
-            log = csv_log(record)
             if log is not None:
                 picture = Path(scratch) / "training_curves.png"
                 draw_training_curves(log, run_name(record)).savefig(picture, dpi=80)

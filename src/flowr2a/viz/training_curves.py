@@ -15,6 +15,7 @@ from matplotlib.figure import Figure
 from matplotlib.ticker import MaxNLocator
 
 INDEX_COLUMNS = ("epoch", "step")
+PANELS_PER_ROW = 3
 
 
 def read_log(csv_path: Path) -> pd.DataFrame:
@@ -39,11 +40,13 @@ def curve_groups(columns) -> dict[str, list[str]]:
 def draw_training_curves(log: pd.DataFrame, title: str) -> Figure:
     """`log` as `read_log` gives it, with at least one metric column."""
     groups = curve_groups(log.columns)
-    figure = Figure(figsize=(4.0 * min(len(groups), 3), 3.0 * -(-len(groups) // 3)), layout="constrained")
+    columns = min(len(groups), PANELS_PER_ROW)
+    rows = -(-len(groups) // PANELS_PER_ROW)
+    figure = Figure(figsize=(4.0 * columns, 3.0 * rows), layout="constrained")
     FigureCanvasAgg(figure)
-    axes = figure.subplots(-(-len(groups) // 3), min(len(groups), 3), squeeze=False).ravel()
-    for ax, (group, columns) in zip(axes, groups.items()):
-        for column in columns:
+    axes = figure.subplots(rows, columns, squeeze=False).ravel()
+    for ax, (group, names) in zip(axes, groups.items()):
+        for column in names:
             points = log[["epoch", column]].dropna()
             ax.plot(points["epoch"], points[column], marker="o", label=column.removeprefix(group + "/"))
         ax.set(title=group, xlabel="epoch")
