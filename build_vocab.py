@@ -29,8 +29,8 @@ from flowr2a.data.vocabulary import (
     source_world,
 )
 from flowr2a.data.vocabulary_file import save_vocabulary
-from flowr2a.tracking.fingerprint import fingerprint
-from flowr2a.world.config import WorldConfig
+from flowr2a.fingerprint import fingerprint
+from flowr2a.world.config import WorldConfig, legacy_fingerprint_form
 
 RESULT_FILES = ("vocabulary.npy", "vocabulary.json", "vocabulary.png", "coverage.json", "README.md")
 
@@ -48,7 +48,7 @@ def validate(cfg: DictConfig) -> tuple[WorldConfig, VocabConfig, Path]:
 
 
 def describe(vocab: np.ndarray) -> dict:
-    """The statistics navsim_scoring.md §7.1 gives for the GTRS vocabulary, for comparison."""
+    """The statistics docs/method.md §3 quotes for the GTRS vocabulary, for comparison."""
     end = vocab[:, -1]  # (V, 3)
     first_speed = np.hypot(vocab[:, 0, 0], vocab[:, 0, 1]) / 0.1  # (V,) m/s over the first 0.1 s
     return {
@@ -132,7 +132,7 @@ def write_readme(report: dict, path: Path) -> None:
             f"{row['within_1m']:.3f} | {row['within_2m']:.3f} |"
         )
     lines += [
-        "\n## The entries, beside the GTRS 8192 vocabulary (navsim_scoring.md §7.1)\n",
+        "\n## The entries, beside the GTRS 8192 vocabulary (docs/method.md §3)\n",
         "| statistic | this vocabulary | GTRS 8192 |",
         "|---|---|---|",
     ]
@@ -177,10 +177,11 @@ def run(cfg: DictConfig, command: str) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     configs = {"world": world, "vocab": vocab_cfg}
     readable = {name: dataclasses.asdict(c) for name, c in configs.items()}
-    save_vocabulary(out / "vocabulary.npy", vocab, fingerprint(**configs), config=readable)
+    config_fingerprint = fingerprint(world=legacy_fingerprint_form(world), vocab=vocab_cfg)
+    save_vocabulary(out / "vocabulary.npy", vocab, config_fingerprint, config=readable)
     report = {
         "command": command,
-        "config_fingerprint": fingerprint(**configs),
+        "config_fingerprint": config_fingerprint,
         "sha256": json.loads((out / "vocabulary.json").read_text())["sha256"],
         "num_trajectories": len(trajectories),
         "seconds": {"gather": gathered - start, "cluster": built - gathered, "build": built - start},

@@ -20,6 +20,7 @@ from hydra.utils import to_absolute_path
 from omegaconf import DictConfig
 
 from flowr2a.app.build import build_data, labeled_splits, load_checkpoint
+from flowr2a.config_renames import exit_if_renamed
 from flowr2a.config_utils import from_dict, plain
 from flowr2a.evaluation.conditioning import ConditioningConfig, measure_fidelity
 from flowr2a.reports.conditioning import scenes_in, write_report
@@ -54,4 +55,5 @@ def main(cfg: DictConfig) -> None:
 
 
 if __name__ == "__main__":
+    exit_if_renamed()  # before Hydra parses the command line
     main()

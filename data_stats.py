@@ -1,5 +1,6 @@
 """Statistics of a labeled split: reward distributions over the vocabulary, hard-constraint violation shares
-and onsets per scene type, the sampler's effect on drawn scores, and pictures of one scene's rewards.
+and onsets per scene type, what the pair draws' alpha does to drawn scores, and pictures of one scene's
+rewards.
 
     python data_stats.py split=train out_dir=reports/dataset overwrite=true
 """
@@ -14,7 +15,8 @@ import matplotlib
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from flowr2a.data.config import SamplerConfig
+from flowr2a.config_renames import exit_if_renamed
+from flowr2a.data.config import PairDrawsConfig
 from flowr2a.data.pipeline import job_from_config, open_store_split
 from flowr2a.data.statistics import (
     DISTRIBUTION_METRICS,
@@ -112,7 +114,7 @@ def plot_distributions(split, scenes: np.ndarray, stats: dict, path: Path) -> No
     plt.close(fig)
 
 
-def plot_sampler(sampled: dict, path: Path) -> None:
+def plot_alpha_effect(sampled: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(1, len(sampled), figsize=(5 * len(sampled), 3.8), sharey=True)
@@ -144,13 +146,13 @@ def plot_scene_rewards(split, vocab: np.ndarray, index: int, path: Path) -> None
 def main(cfg: DictConfig) -> None:
     out = output_dir(cfg)
     job, vocab_cfg = job_from_config(cfg)
-    sampler = SamplerConfig.from_dict(OmegaConf.to_container(cfg.sampler, resolve=True))
+    pair_draws = PairDrawsConfig.from_dict(OmegaConf.to_container(cfg.pair_draws, resolve=True))
     split, vocab = open_store_split(job, vocab_cfg, cfg.split)
     scenes = spread_scenes(len(split), cfg.max_scenes)
     stats = split_statistics(split, scenes, cfg.good_score)
     metric = job.data.density.metric
     sampled = {
-        a: sampled_scores(split, scenes, metric, a, sampler.eps, cfg.draws_per_scene, cfg.seed)
+        a: sampled_scores(split, scenes, metric, a, pair_draws.eps, cfg.draws_per_scene, cfg.seed)
         for a in cfg.alphas
     }
     out.mkdir(parents=True, exist_ok=True)
@@ -158,11 +160,12 @@ def main(cfg: DictConfig) -> None:
     (out / "summary.json").write_text(json.dumps(stats, indent=2))
     (out / "README.md").write_text(markdown(stats, sampled, cfg.good_score, command.strip()))
     plot_distributions(split, scenes, stats, out / "distributions.png")
-    plot_sampler(sampled, out / "sampler_alpha.png")
+    plot_alpha_effect(sampled, out / "sampler_alpha.png")  # the file name of published reports
     for i in spread_scenes(len(split), cfg.example_scenes):
         plot_scene_rewards(split, vocab, int(i), out / f"scene_{i}_rewards.png")
     print((out / "README.md").read_text())
 
 
 if __name__ == "__main__":
+    exit_if_renamed()  # before Hydra parses the command line
     main()

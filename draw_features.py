@@ -123,7 +123,7 @@ def _draw_semantic(ax: Axes, features: dict, grid: BevGrid) -> None:
 def make_picture(cfg: DictConfig) -> Path:
     world, feature_cfg = validate_config(cfg)
     scene: Scene = generate_log(
-        world, int(cfg.seed), str(cfg.split), int(cfg.log_index), with_reference=False
+        world, int(cfg.seed), str(cfg.split), int(cfg.log_index)
     )[int(cfg.frame)]
     features = build_features(scene, feature_cfg)
     names = input_channels(feature_cfg.inputs)

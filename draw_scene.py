@@ -19,10 +19,10 @@ from omegaconf import DictConfig, OmegaConf
 
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.motion_primitives import motion_primitives
+from flowr2a.sim.reference_planner import planned_log
 from flowr2a.sim.result import SCALAR_METRICS, ScoreResult
 from flowr2a.viz import draw_scene
 from flowr2a.world.config import WorldConfig
-from flowr2a.world.generator import generate_log
 from flowr2a.world.scene import DrivingCommand, Scene
 
 log = logging.getLogger("draw_scene")
@@ -59,13 +59,12 @@ def validate_config(cfg: DictConfig) -> WorldConfig:
 
 def make_picture(cfg: DictConfig) -> Path:
     world = validate_config(cfg)
-    scenes = generate_log(world, int(cfg.seed), str(cfg.split), int(cfg.log_index))
+    scorer = ScorerConfig.from_dict(OmegaConf.to_container(cfg.sim, resolve=True))
+    scenes = planned_log(world, int(cfg.seed), str(cfg.split), int(cfg.log_index), scorer)
     scene = scenes[int(cfg.frame)]
     speed = float(np.hypot(*scene.ego_state[3:5]))
     trajectories = motion_primitives(speed, int(cfg.num_trajectories), int(cfg.seed))
-    result = score_for_picture(
-        scene, trajectories, ScorerConfig.from_dict(OmegaConf.to_container(cfg.sim, resolve=True))
-    )
+    result = score_for_picture(scene, trajectories, scorer)
     values = np.asarray(getattr(result, cfg.metric), dtype=np.float64)
     finite = values[np.isfinite(values)]
     summary = (

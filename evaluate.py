@@ -16,6 +16,7 @@ from hydra.core.hydra_config import HydraConfig
 from omegaconf import DictConfig, OmegaConf
 
 from flowr2a.app.build import build_data, labeled_splits, load_checkpoint
+from flowr2a.config_renames import exit_if_renamed
 from flowr2a.evaluation.evaluate import evaluate_planner, results_table
 from flowr2a.training.planners import planner_kind
 
@@ -37,4 +38,5 @@ def main(cfg: DictConfig) -> float:
 
 
 if __name__ == "__main__":
+    exit_if_renamed()  # before Hydra parses the command line
     main()

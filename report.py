@@ -26,6 +26,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))
 
+from flowr2a.config_renames import exit_if_renamed  # noqa: E402
 from flowr2a.data.store_files import StoreError  # noqa: E402
 from flowr2a.reports import claims  # noqa: E402
 from flowr2a.reports.catalogue import PLANNERS, TABLES, param  # noqa: E402
@@ -59,6 +60,7 @@ def arguments(argv=None) -> argparse.Namespace:
     )
     args = parser.parse_args(argv[:split])
     args.overrides = argv[split + 1 :]
+    exit_if_renamed(args.overrides)
     args.grids = selected_grids(args.grids)
     if args.root is not None and not Path(args.root).is_dir():
         raise SystemExit(

@@ -27,7 +27,7 @@ ROOT = Path(__file__).resolve().parent
 sys.path.insert(0, str(ROOT))
 
 from flowr2a.data.pipeline import available_cores  # noqa: E402
-from flowr2a.data.store_files import exclusive  # noqa: E402
+from flowr2a.file_io import exclusive  # noqa: E402
 from flowr2a.search.definition import SWEEPS, available, load_definition  # noqa: E402
 from flowr2a.search.export import export_study  # noqa: E402
 from flowr2a.search.objective import check_space, compose_trial, make_objective  # noqa: E402

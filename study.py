@@ -19,6 +19,7 @@ import subprocess
 import sys
 from pathlib import Path
 
+from flowr2a.config_renames import exit_if_renamed
 from flowr2a.data.pipeline import available_cores
 from flowr2a.study.plan import STUDIES, plan_study, study_grids
 from flowr2a.study.runner import label_once, run_plan
@@ -49,6 +50,7 @@ def arguments(argv=None) -> argparse.Namespace:
     parser.add_argument("--no-report", action="store_true", help="run the grids only")
     args = parser.parse_args(argv[:split])
     args.overrides = argv[split + 1 :]
+    exit_if_renamed(args.overrides)
     return args
 
 

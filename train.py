@@ -24,6 +24,7 @@ from omegaconf import DictConfig
 
 from flowr2a.app.build import build, build_data, load_trained, logger_for  # noqa: F401  (the scripts' API)
 from flowr2a.app.tracked_run import run_tracked
+from flowr2a.config_renames import exit_if_renamed
 from flowr2a.tracking import run_dirs  # noqa: F401  (registers the ${run_id:} resolver)
 
 
@@ -39,4 +40,5 @@ def main(cfg: DictConfig) -> float:
 
 
 if __name__ == "__main__":
+    exit_if_renamed()  # before Hydra parses the command line
     main()

@@ -17,16 +17,16 @@ from tqdm import tqdm
 from flowr2a.config_utils import from_dict
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.motion_primitives import motion_primitives
+from flowr2a.sim.reference_planner import planned_log
 from flowr2a.sim.scorer import score
-from flowr2a.world.config import WorldConfig
-from flowr2a.world.generator import generate_log
-from flowr2a.world.statistics import (
+from flowr2a.sim.world_statistics import (
     HARD,
     StatsConfig,
     constant_velocity_plan,
     failure_by_progress,
     scene_record,
 )
+from flowr2a.world.config import WorldConfig
 
 
 def validate(cfg: DictConfig) -> tuple[WorldConfig, ScorerConfig, StatsConfig, Path]:
@@ -173,7 +173,7 @@ def main(cfg: DictConfig) -> None:
     jobs = [(log, frame) for log in range(cfg.num_logs) for frame in cfg.frames]
     with tqdm(total=len(jobs), desc="world stats", unit="scene") as bar:
         for log_index in range(cfg.num_logs):
-            scenes = generate_log(world, cfg.seed, cfg.split, log_index)
+            scenes = planned_log(world, cfg.seed, cfg.split, log_index, sim)
             for frame in cfg.frames:
                 scene = scenes[frame]
                 generic = motion_primitives(float(scene.ego_state[3]), int(cfg.num_trajectories), log_index)

@@ -20,9 +20,9 @@ from omegaconf import OmegaConf
 
 from flowr2a.data.features import FeatureConfig
 from flowr2a.evaluation.latency import latency_breakdown
-from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.flowr2a import FlowR2A, FlowR2AConfig
 from flowr2a.models.reward_encoder import RewardVariant
+from flowr2a.models.sampling_config import SamplingConfig
 
 
 def default_model() -> FlowR2A:

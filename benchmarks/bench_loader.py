@@ -14,7 +14,7 @@ import dataclasses
 import tempfile
 import time
 
-from flowr2a.data.config import DataConfig, SamplerConfig, ShardSpec, SplitConfig
+from flowr2a.data.config import DataConfig, PairDrawsConfig, ShardSpec, SplitConfig
 from flowr2a.data.dataset import DenseRewardDataset
 from flowr2a.data.features import FeatureConfig
 from flowr2a.data.labeling import LabelJob
@@ -59,7 +59,7 @@ def run(args: argparse.Namespace, root: str) -> None:
     vocab_cfg = dataclasses.replace(VocabConfig(), size=args.vocab_size)
     label_shard(job, vocab_cfg, "train", ShardSpec(0, 1), num_workers=available_cores())
     split, vocab = open_store_split(job, vocab_cfg, "train")
-    dataset = DenseRewardDataset(split, vocab, SamplerConfig())
+    dataset = DenseRewardDataset(split, vocab, PairDrawsConfig())
     print(f"{len(split)} scenes, V = {len(vocab)}, batch {args.batch_size}, store {root}")
     for workers in args.workers:
         rate = batches_per_second(dataset, args.batch_size, workers, args.seconds)

@@ -7,7 +7,7 @@ defaults:
   - features: default
   - vocab: default
   - data: default
-  - sampler: default
+  - pair_draws: default
   - reward: per_timestep
   - model: default
   - sampling: default  # inference: proposals and selection at evaluation (not part of the trained model)

@@ -6,10 +6,10 @@ defaults:
   - features: default
   - vocab: default
   - data: default
-  - sampler: default
+  - pair_draws: default
   - _self_
 split: train
-alphas: [0.0, 0.6, 1.0]  # sampled-score histograms for these sampler alphas
+alphas: [0.0, 0.6, 1.0]  # drawn-score histograms for these pair_draws alphas
 draws_per_scene: 20
 max_scenes: 2000  # statistics over at most this many scenes, evenly spread (null: all; the default has 1000)
 good_score: 0.8  # "good" vocabulary entries: PDM score above this

@@ -56,8 +56,12 @@ TINY_GRID = ["-m", "grid=table4", "seed=0", "cell=reward_score_only,sigma_0"]
 
 
 def composed(*overrides: str):
-    """conf/config.yaml composed with `overrides`, as train.py composes it (each call gets its own copy of
-    the one composition per override list: Hydra takes ~0.5 s to compose)."""
+    """conf/config.yaml composed with `overrides`, as train.py composes it: an old (renamed) key refused
+    first, as train.py refuses it before Hydra parses its command line (each call gets its own copy of the
+    one composition per override list: Hydra takes ~0.5 s to compose)."""
+    from flowr2a.config_renames import refuse_renamed
+
+    refuse_renamed(overrides)
     return copy.deepcopy(_composition(overrides))
 
 

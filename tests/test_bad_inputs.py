@@ -7,6 +7,7 @@ path: run it on two revisions to compare them.
 
 from __future__ import annotations
 
+import re
 import sys
 from pathlib import Path
 
@@ -16,7 +17,7 @@ import torch
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from conftest import ROOT, composed
+from conftest import ROOT, composed, run_script
 
 sys.path.insert(0, str(ROOT))
 import report
@@ -56,6 +57,9 @@ RUN_OVERRIDES = [
     ("model.flow_min_denominator=nan", r"model.flow_min_denominator=nan"),
     ("data.train.num_logs=ten", r"data.train.num_logs='ten': must be a whole number"),
     ("sampler.alpha=nan", r"sampler.alpha=nan"),
+    ("pair_draws.alpha=nan", r"pair_draws.alpha=nan"),
+    ("pair_draws.alpha=1.5", r"pair_draws.alpha=1.5 must be in \[0, 1\]"),
+    ("sampler=default", r"sampler was renamed pair_draws: pair_draws=default"),
     ("evaluation.split=holdout", r"evaluation.split='holdout'"),
     ("evaluation.batch_size=0", r"evaluation.batch_size=0"),
     ("evaluation.latency_scenes=-1", r"latency_scenes=-1"),
@@ -86,6 +90,10 @@ SEARCHES = [  # (definition fields, pattern): refused by load_definition or chec
     ({"n_trials": 0}, r"n_trials=0 must be >= 1"),
     ({"heartbeat_s": 10, "grace_s": 5}, r"heartbeat_s=10 < grace_s=5"),
     ({"sampler": "grid"}, r"sampler='grid'; allowed"),
+    ({"space": {"sampler.alpha": {"type": "float", "low": 0.0, "high": 1.0}}},
+     r"refuses sampler.alpha=0.0: .*sampler was renamed pair_draws: pair_draws.alpha=0.0"),
+    ({"overrides": ["sampler.decoder_draws=40"]},
+     r"sampler was renamed pair_draws: pair_draws.decoder_draws=40"),
 ]  # fmt: skip
 
 
@@ -104,7 +112,54 @@ def test_a_bad_report_command_is_refused_and_writes_nothing(tmp_path):
         report.main(["--root", str(tmp_path / "runz"), "--out", str(out)])
     with pytest.raises(SystemExit, match=r"unknown grid\(s\) \['tabel1'\]"):
         report.main(["--root", str(tmp_path), "--out", str(out), "--grids", "tabel1"])
+    with pytest.raises(SystemExit, match=r"sampler was renamed pair_draws: pair_draws.alpha=0.3"):
+        report.main(["--root", str(tmp_path), "--out", str(out), "--", "data=paper", "sampler.alpha=0.3"])
     assert not out.exists()
+
+
+# --- a renamed config key (flowr2a.config_renames): its old name is refused with the new spelling ----------
+@pytest.mark.parametrize(
+    ("override", "fixed"),
+    [
+        ("sampler.alpha=0.3", "pair_draws.alpha=0.3"),
+        ("sampler=default", "pair_draws=default"),
+        ("+sampler.extra=1", "+pair_draws.extra=1"),
+        ("++sampler.alpha=0.1,0.6", "++pair_draws.alpha=0.1,0.6"),  # a multirun sweep
+        ("~sampler", "~pair_draws"),
+        ("sampler@stage2=default", "pair_draws@stage2=default"),
+    ],
+)
+def test_an_old_key_is_spelled_anew(override, fixed):
+    from flowr2a.config_renames import refuse_renamed, renamed_override
+
+    assert renamed_override(override) == ("sampler", fixed)
+    message = f"^{re.escape(override)}: sampler was renamed pair_draws: {re.escape(fixed)}$"
+    with pytest.raises(ValueError, match=message):
+        refuse_renamed(["seed=1", override])
+
+
+def test_keys_that_only_look_like_an_old_one_pass():
+    from flowr2a.config_renames import refuse_renamed, renamed_override
+
+    for override in ("sampling.cfg_scale=3", "sampling@stage2_sampling=default", "sampler_stream=2",
+                     "model.sampler=1", "hydra/launcher=joblib", "tracking.grid=sampler"):  # fmt: skip
+        assert renamed_override(override) is None, override
+    refuse_renamed(["-m", "--cfg", "job", "pair_draws.alpha=0.3"])  # flags are not overrides
+
+
+@pytest.mark.parametrize("script", ["train.py", "evaluate.py", "conditioning.py", "data_stats.py"])
+def test_a_script_refuses_an_old_key_before_hydra_and_writes_nothing(script, tmp_path):
+    result = run_script(script, "sampler.alpha=0.3", f"hydra.run.dir={tmp_path / 'run'}")
+    assert result.returncode != 0
+    assert "sampler.alpha=0.3: sampler was renamed pair_draws: pair_draws.alpha=0.3" in result.stderr
+    assert "Traceback" not in result.stderr and not (tmp_path / "run").exists()
+
+
+def test_a_study_refuses_an_old_key_before_it_plans():
+    import study
+
+    with pytest.raises(SystemExit, match=r"sampler was renamed pair_draws: pair_draws.alpha=0.3"):
+        study.main(["paper", "--dry-run", "--", "sampler.alpha=0.3"])
 
 
 @pytest.mark.parametrize("content", [b"", b"\x8f\x02not a checkpoint at all" * 40])

@@ -17,11 +17,11 @@ from conftest import ROOT, TINY_RUN, composed
 
 sys.path.insert(0, str(ROOT))
 import train
+from flowr2a.data.kmeans import kmeans_anchors
 from flowr2a.evaluation.evaluate import evaluate_planner
 from flowr2a.evaluation.latency import COMPONENTS, latency_breakdown
 from flowr2a.models.diffusiondrive import (
     DiffusionDriveConfig,
-    kmeans_anchors,
     positive_modes,
     trajectory_losses,
 )
@@ -30,7 +30,7 @@ from flowr2a.models.ipad import IPadConfig, refinement_loss, winner_takes_all_l1
 from flowr2a.reports.results import parameter_count
 from flowr2a.sim.scorer import score
 from flowr2a.training.online_labels import label_online
-from flowr2a.training.planners import PLANNER_CLASSES, check_overrides, planner_module
+from flowr2a.training.planners import check_overrides, planner_class, planner_module
 
 BASELINES = ("transfuser", "hydra_mdp", "diffusiondrive", "ipad")
 # 6 training logs: 24 scenes, enough human trajectories for DiffusionDrive's 20 anchors
@@ -347,7 +347,7 @@ def test_fit_saves_the_data_it_took_in_the_checkpoint(store, kind, tmp_path):
     trainer.fit(module, datamodule=data)
     assert trainer.current_epoch == 1 and trainer.global_step == 2
     trainer.save_checkpoint(tmp_path / "last.ckpt")
-    loaded = PLANNER_CLASSES[kind].load_from_checkpoint(tmp_path / "last.ckpt", map_location="cpu")
+    loaded = planner_class(kind).load_from_checkpoint(tmp_path / "last.ckpt", map_location="cpu")
     trainable = sum(p.numel() for p in module.parameters())  # the report's cost table counts the same
     assert parameter_count(str(tmp_path / "last.ckpt"), kind) == trainable
     if kind != "ipad":

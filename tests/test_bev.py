@@ -28,7 +28,7 @@ def _load_app():
 
 @pytest.fixture(scope="module")
 def scene():
-    return generate_log(WorldConfig(), 0, "train", 0, with_reference=False)[0]
+    return generate_log(WorldConfig(), 0, "train", 0)[0]
 
 
 def test_draw_scene_writes_png(scene, tmp_path):

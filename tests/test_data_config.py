@@ -8,8 +8,8 @@ import yaml
 from hydra import compose, initialize_config_dir
 from omegaconf import OmegaConf
 
-from flowr2a.data.config import DataConfig, SamplerConfig
-from flowr2a.tracking.fingerprint import fingerprint
+from flowr2a.data.config import DataConfig, PairDrawsConfig
+from flowr2a.fingerprint import fingerprint
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -17,8 +17,8 @@ CONF = Path(__file__).resolve().parents[1] / "conf"
 def test_yaml_defaults_equal_the_dataclasses():
     assert DataConfig.from_dict(yaml.safe_load((CONF / "data" / "default.yaml").read_text())) == DataConfig()
     assert (
-        SamplerConfig.from_dict(yaml.safe_load((CONF / "sampler" / "default.yaml").read_text()))
-        == SamplerConfig()
+        PairDrawsConfig.from_dict(yaml.safe_load((CONF / "pair_draws" / "default.yaml").read_text()))
+        == PairDrawsConfig()
     )
 
 
@@ -54,10 +54,10 @@ def test_bad_data_config_is_named(node, message):
 
 
 def test_fingerprint_is_canonical():
-    a = fingerprint(data=DataConfig(), sampler=SamplerConfig())
-    b = fingerprint(sampler=SamplerConfig.from_dict({"alpha": 0.6}), data=DataConfig.from_dict({}))
+    a = fingerprint(data=DataConfig(), pair_draws=PairDrawsConfig())
+    b = fingerprint(pair_draws=PairDrawsConfig.from_dict({"alpha": 0.6}), data=DataConfig.from_dict({}))
     assert a == b
-    assert a != fingerprint(data=DataConfig(), sampler=SamplerConfig(alpha=0.5))
-    # An integer given for a float field (`sampler.alpha=1` on the command line) is the same config.
-    assert SamplerConfig.from_dict({"alpha": 1}) == SamplerConfig(alpha=1.0)
-    assert fingerprint(s=SamplerConfig.from_dict({"alpha": 1})) == fingerprint(s=SamplerConfig(alpha=1.0))
+    assert a != fingerprint(data=DataConfig(), pair_draws=PairDrawsConfig(alpha=0.5))
+    # An integer given for a float field (`pair_draws.alpha=1` on the command line) is the same config.
+    assert PairDrawsConfig.from_dict({"alpha": 1}) == PairDrawsConfig(alpha=1.0)
+    assert fingerprint(s=PairDrawsConfig.from_dict({"alpha": 1})) == fingerprint(s=PairDrawsConfig(alpha=1.0))

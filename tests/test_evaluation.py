@@ -9,14 +9,14 @@ from flowr2a.evaluation.proposal_metrics import (
     scene_metrics,
     trajectory_metrics,
 )
+from flowr2a.sim.reference_planner import planned_log
 from flowr2a.sim.scorer import score
 from flowr2a.world.config import WorldConfig
-from flowr2a.world.generator import generate_log
 
 
 @pytest.fixture(scope="module")
 def scene():
-    return generate_log(WorldConfig(), 0, "test", 1)[0]
+    return planned_log(WorldConfig(), 0, "test", 1)[0]
 
 
 def test_selection_follows_the_selector_among_the_first_k(scene):

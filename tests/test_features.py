@@ -37,7 +37,7 @@ OCCUPANCY_T0, DRIVABLE, CENTERLINES, RED_LIGHTS, CROSSWALKS = 3, 4, 5, 6, 7
 
 @pytest.fixture(scope="module")
 def scenes():
-    return generate_log(WorldConfig(), 0, "train", 0, with_reference=False)
+    return generate_log(WorldConfig(), 0, "train", 0)
 
 
 @pytest.fixture(scope="module")

@@ -1,14 +1,15 @@
-"""The trajectory codec, the flow loss, the flow decoder and the anchored CFG sampler."""
+"""The trajectory codec, the flow loss, the flow decoder and the anchored CFG Euler solver."""
 
 import math
 
 import pytest
 import torch
 
+from flowr2a.flow.euler_solver import num_euler_steps, sample
 from flowr2a.flow.path import flow_loss, interpolate, velocity_from_x
-from flowr2a.flow.sampler import SamplingConfig, guided_decoder_fn, num_euler_steps, sample
 from flowr2a.flow.trajectory_codec import TrajectoryCodec
-from flowr2a.models.flow_decoder import FlowDecoder, FlowDecoderConfig
+from flowr2a.models.flow_decoder import FlowDecoder, FlowDecoderConfig, guided_decoder_fn
+from flowr2a.models.sampling_config import SamplingConfig
 
 
 def random_poses(generator, *shape):
@@ -105,7 +106,7 @@ def test_decoder_projects_context_width():
     assert out.shape == (1, 3, 8, 4)
 
 
-# --- sampler -----------------------------------------------------------------------------------------
+# --- Euler solver ------------------------------------------------------------------------------------
 
 
 class FakeDecoder:

@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from conftest import TINY_DATA, run_script
 
-from flowr2a.data.config import DataConfig, SamplerConfig, ShardSpec, SplitConfig
+from flowr2a.data.config import DataConfig, PairDrawsConfig, ShardSpec, SplitConfig
 from flowr2a.data.dataset import DenseRewardDataset
 from flowr2a.data.features import FeatureConfig, build_features
 from flowr2a.data.label_schema import decode
@@ -27,9 +27,9 @@ from flowr2a.data.store import store_path
 from flowr2a.data.store_files import StoreError
 from flowr2a.data.vocabulary import VocabConfig
 from flowr2a.sim.config import ScorerConfig
+from flowr2a.sim.reference_planner import planned_log
 from flowr2a.sim.scorer import score
 from flowr2a.world.config import WorldConfig
-from flowr2a.world.generator import generate_log
 
 ROOT = Path(__file__).resolve().parents[1]
 TINY_VOCAB = {"size": 256, "source_logs": 2, "holdout_logs": 1}  # conftest.TINY_DATA's vocabulary
@@ -63,12 +63,12 @@ def store(tiny_data, tmp_path_factory):
 
 def test_stored_labels_equal_direct_scoring(store):
     job, _, split, vocab = store
-    scene = generate_log(job.world, job.data.seed, "train", 1)[2]  # log 1, frame 2 -> scene index 6
+    scene = planned_log(job.world, job.data.seed, "train", 1, job.sim)[2]  # log 1, frame 2 -> scene index 6
     index = 6
     assert split.gather("token", np.array([index]))[0].decode() == scene.token
     result = score(scene, vocab, job.label_scorer)
     entries = np.arange(len(vocab))[None]
-    dataset = DenseRewardDataset(split, vocab, SamplerConfig())
+    dataset = DenseRewardDataset(split, vocab, PairDrawsConfig())
     for metric in (
         "nc",
         "dac",
@@ -103,7 +103,7 @@ def test_stored_labels_equal_direct_scoring(store):
 
 def test_dataset_batches(store):
     _, _, split, vocab = store
-    dataset = DenseRewardDataset(split, vocab, SamplerConfig(decoder_draws=5, selector_draws=3))
+    dataset = DenseRewardDataset(split, vocab, PairDrawsConfig(decoder_draws=5, selector_draws=3))
     batch = next(iter(dataset.loader(batch_size=4, shuffle=False)))
     assert batch["input/bev_input"].shape == (4, 8, 64, 64)
     assert batch["decoder/trajectory"].shape == (4, 5, 8, 3)
@@ -120,7 +120,7 @@ def test_dataset_batches(store):
 def test_vocabulary_of_another_size_is_refused(store):
     _, _, split, vocab = store
     with pytest.raises(ValueError, match="cover 256 vocabulary entries, the vocabulary has 128"):
-        DenseRewardDataset(split, vocab[:128], SamplerConfig())
+        DenseRewardDataset(split, vocab[:128], PairDrawsConfig())
 
 
 def test_finished_shard_is_kept(store, capsys):
@@ -413,7 +413,7 @@ def test_datamodule_labels_missing_splits_and_serves_batches(store):
 
     job, vocab_cfg, split, _ = store
     module = DenseRewardDataModule(
-        job, vocab_cfg, SamplerConfig(decoder_draws=4, selector_draws=4), batch_size=5
+        job, vocab_cfg, PairDrawsConfig(decoder_draws=4, selector_draws=4), batch_size=5
     )
     module.prepare_data()  # train is labeled; val and test (1 log each) are labeled now
     module.setup("fit")
@@ -421,7 +421,7 @@ def test_datamodule_labels_missing_splits_and_serves_batches(store):
     batch = next(iter(module.train_dataloader()))
     assert batch["input/bev_input"].shape[0] == 5 and batch["decoder/index"].shape == (5, 4)
     with pytest.raises(ValueError, match="batch_size=0"):
-        DenseRewardDataModule(job, vocab_cfg, SamplerConfig(), batch_size=0)
+        DenseRewardDataModule(job, vocab_cfg, PairDrawsConfig(), batch_size=0)
 
 
 @pytest.mark.parametrize("damage", ["deleted", "bit_flipped"])

@@ -116,7 +116,7 @@ def test_straight_constant_speed_is_tracked_exactly(num_poses):
 
 
 def test_stop_and_curve_match_spec_sanity_numbers():
-    """navsim_scoring.md §1.6 sanity numbers of an independent re-implementation.
+    """docs/scoring.md §1.6 sanity numbers of an independent re-implementation.
 
     'Stop at 15 m' from 10 m/s: the spec quotes 14.75 m and 0.15 m/s. The rear axle here ends at 15.88 m and
     0.158 m/s; 15.88 - 1.127 (rear length) = 14.75, so the spec's position is apparently not the rear axle.

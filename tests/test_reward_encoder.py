@@ -66,7 +66,7 @@ def test_variant_contents_follow_the_paper():
 
 def test_default_config_yaml_builds_the_reference_sizes():
     cfg = from_dict(
-        RewardEncoderConfig, yaml.safe_load((CONF / "reward_encoder/default.yaml").read_text()), "re"
+        RewardEncoderConfig, yaml.safe_load((CONF / "model/paper.yaml").read_text())["reward_encoder"], "re"
     )
     assert cfg == RewardEncoderConfig()
     enc = RewardEncoder(load_variant("per_timestep"), cfg)

@@ -15,10 +15,10 @@ import pytest
 
 from flowr2a.sim.motion_primitives import motion_primitives
 from flowr2a.sim.reference import score_reference
+from flowr2a.sim.reference_planner import planned_log
 from flowr2a.sim.result import SCALAR_METRICS
 from flowr2a.sim.scorer import score
 from flowr2a.world.config import WorldConfig
-from flowr2a.world.generator import generate_log
 
 CONTINUOUS = {"progress", "ep", "ep_v1", "ep_safe", "pdms", "pdm_score", "epdms"}
 NUM_LOGS_FAST = 12  # two frames of each: 24 scenes (the default suite)
@@ -28,7 +28,7 @@ NUM_LOGS_LARGE = 25  # 50 scenes (the slow suite)
 def generated_scenes(num_logs: int) -> list:
     out = []
     for log_index in range(num_logs):
-        frames = generate_log(WorldConfig(), 7, "test", log_index)
+        frames = planned_log(WorldConfig(), 7, "test", log_index)
         out += [frames[0], frames[2]]
     return out
 

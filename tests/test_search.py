@@ -24,7 +24,7 @@ from optuna.trial import TrialState
 from flowr2a.config_utils import from_dict
 from flowr2a.search.definition import Objective, SearchDefinition, load_definition
 from flowr2a.search.objective import make_objective
-from flowr2a.search.study import budget_used, open_storage
+from flowr2a.search.study import budget_used, load_study, open_storage, rename_old_params
 from flowr2a.tracking.run_store import RunStore
 
 EVAL_ONLY = [*TINY_RUN, "evaluation.latency_scenes=0"]
@@ -161,7 +161,7 @@ def test_lightning_prunes_a_training_trial_and_the_run_is_recorded_as_pruned(tra
         "name": "prune", "objectives": [Objective("selected@all/pdms")],
         "pruning": {"kind": "median", "monitor": "val_loss"},
         "overrides": [*EVAL_ONLY, f"tracking.root={root}", f"data.root={data}", "stages.stage1_epochs=2"],
-        "space": {"sampler.alpha": {"type": "float", "low": 0.1, "high": 0.9}},
+        "space": {"pair_draws.alpha": {"type": "float", "low": 0.1, "high": 0.9}},
     }, "prune")  # fmt: skip
     study = optuna.create_study(pruner=AlwaysPrune())
     trial = study.ask()
@@ -258,6 +258,31 @@ def test_trials_the_config_refused_do_not_count_against_the_budget():
         )
     )
     assert budget_used(study) == 2
+
+
+def test_a_study_begun_before_the_pair_draws_rename_goes_on_with_its_trials_renamed(tmp_path, capsys):
+    """kde_alpha's trials drew `sampler.alpha` before the key became `pair_draws.alpha`: loading the study
+    renames them (a finished trial and a queued retry alike), so the sampler learns from them and the budget
+    counts them once; another study in the same storage is left alone."""
+    definition = load_definition("kde_alpha")
+    storage = open_storage(f"sqlite:///{tmp_path / 'kde_alpha.db'}", definition)
+    alpha = optuna.distributions.FloatDistribution(0.0, 1.0)
+    old = optuna.create_study(storage=storage, study_name="kde_alpha", direction="maximize")
+    for state, value in ((TrialState.COMPLETE, 0.7), (TrialState.WAITING, None)):  # WAITING: a retry
+        old.add_trial(optuna.trial.create_trial(
+            state=state, value=value, params={"sampler.alpha": 0.25}, distributions={"sampler.alpha": alpha}
+        ))  # fmt: skip
+    other = optuna.create_study(storage=storage, study_name="other")
+    other.add_trial(optuna.trial.create_trial(
+        params={"sampler.alpha": 0.5}, distributions={"sampler.alpha": alpha}, value=1.0
+    ))  # fmt: skip
+
+    study = load_study(definition, storage)
+    assert [t.params for t in study.get_trials(deepcopy=False)] == [{"pair_draws.alpha": 0.25}] * 2
+    assert budget_used(study) == 2
+    assert "renamed {'sampler.alpha': 'pair_draws.alpha'}" in capsys.readouterr().err
+    assert optuna.load_study(study_name="other", storage=storage).trials[0].params == {"sampler.alpha": 0.5}
+    assert rename_old_params(storage, "kde_alpha") == {} and rename_old_params(storage, "no_such_study") == {}
 
 
 @pytest.mark.slow

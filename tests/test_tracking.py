@@ -92,7 +92,7 @@ def test_inference_knobs_keep_the_training_fingerprint():
         other = composed(override)
         assert training_fingerprint(other) == training_fingerprint(base), override
         assert run_fingerprint(other) != run_fingerprint(base), override
-    for override in ("sigma=0.02", "sampler.alpha=0.3", "reward=score_only", "losses.decoder=20.0",
+    for override in ("sigma=0.02", "pair_draws.alpha=0.3", "reward=score_only", "losses.decoder=20.0",
                      "model.reward_encoder.drop_all=0.2", "stage2_sampling.cfg_scale=2.0", "seed=1"):  # fmt: skip
         assert training_fingerprint(composed(override)) != training_fingerprint(base), override
     for override in ("data.root=/elsewhere", "num_workers=2", "tracking.root=/x", "logger=tensorboard"):
@@ -105,6 +105,25 @@ def test_every_config_key_must_be_classified():
     cfg.mystery_knob = 1
     with pytest.raises(ValueError, match="mystery_knob"):
         split_knobs(cfg)
+
+
+def test_a_renamed_key_keeps_the_fingerprints_of_the_runs_stored_before_the_rename():
+    """`sampler` became `pair_draws`: a config spelling either gives the same knobs and fingerprints, and
+    every committed evidence record (written before the rename: its config has `sampler`) still has the
+    fingerprints it was stored with, so report.py and the run store find it."""
+    current = composed("pair_draws.alpha=0.3")
+    plain = OmegaConf.to_container(current, resolve=True)
+    old = OmegaConf.create({("sampler" if k == "pair_draws" else k): v for k, v in plain.items()})
+    assert "sampler" in old and "pair_draws" not in old
+    assert split_knobs(old) == split_knobs(current) and "sampler" in split_knobs(current)[0]
+    assert run_fingerprint(old) == run_fingerprint(current)
+    evidence = ROOT / "reports" / "paper" / "evidence"
+    records = [json.loads(path.read_text()) for path in evidence.glob("*/run.json")]
+    assert len(records) > 100 and all("sampler" in r["config"] for r in records)
+    for record in records:
+        cfg = OmegaConf.create(record["config"])
+        assert training_fingerprint(cfg) == record["training_fingerprint"], record["run_id"]
+        assert run_fingerprint(cfg) == record["run_fingerprint"], record["run_id"]
 
 
 def _write_record(root: Path, name: str, status: str, **fields) -> None:

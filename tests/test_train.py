@@ -140,7 +140,7 @@ def test_reward_noise_only_in_training(tiny_data, monkeypatch):
     split, vocab = open_store_split(job, data.vocab_cfg, "train")
     from flowr2a.data.dataset import DenseRewardDataset
 
-    batch = next(iter(DenseRewardDataset(split, vocab, data.sampler).loader(batch_size=2, shuffle=False)))
+    batch = next(iter(DenseRewardDataset(split, vocab, data.pair_draws).loader(batch_size=2, shuffle=False)))
     seen = []
     encoder = module.model.reward_encoder
     real = encoder.add_noise

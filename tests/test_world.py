@@ -10,6 +10,7 @@ import pytest
 import shapely
 
 from flowr2a.sim.geometry import rectangles_intersect
+from flowr2a.sim.reference_planner import planned_log
 from flowr2a.world.agents import Agent
 from flowr2a.world.config import WorldConfig
 from flowr2a.world.generator import DT, WARMUP, choose_scene_type, generate_log, log_rng
@@ -41,8 +42,8 @@ def logs():
 
 
 def test_same_seed_same_scenes_and_different_seeds_differ():
-    a = generate_log(CFG, 11, "train", 2)
-    b = generate_log(CFG, 11, "train", 2)
+    a = planned_log(CFG, 11, "train", 2)
+    b = planned_log(CFG, 11, "train", 2)
     for x, y in zip(a, b):
         assert x.token == y.token
         np.testing.assert_array_equal(x.object_states, y.object_states)

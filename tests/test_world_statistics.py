@@ -6,7 +6,7 @@ import numpy as np
 
 from builders import make_scene, straight_plan
 from flowr2a.sim.scorer import score
-from flowr2a.world.statistics import (
+from flowr2a.sim.world_statistics import (
     StatsConfig,
     constant_velocity_plan,
     count_modes,

@@ -1,4 +1,4 @@
-# Transfuser-sized features (method_details §4), for the paper-size model (model=paper):
+# Transfuser-sized features (docs/method.md §2), for the paper-size model (model=paper):
 # inputs on the LiDAR grid, 256 x 256 at 0.25 m/px over [-32, 32] m in x and y;
 # bev_semantic as Transfuser's semantic map, the front half of that grid: 128 x 256 at 0.25 m/px
 # (x in [0, 32] m ahead, y in [-32, 32] m); agents within the LiDAR square, as Transfuser's agent targets.

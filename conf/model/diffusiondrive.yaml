@@ -1,4 +1,4 @@
-# DiffusionDrive (method_details §2): 20 k-means anchors of the training human trajectories, truncated
+# DiffusionDrive (docs/method.md §6.3): 20 k-means anchors of the training human trajectories, truncated
 # diffusion from the noised anchors, a cascade decoder with per-mode regression and classification, the
 # winner-takes-all L1 + focal loss. Reference d = 256, 8 heads, FFN 1024, time MLP 1024; scaled here to the
 # embedded default. python train.py model=diffusiondrive

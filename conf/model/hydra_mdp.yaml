@@ -1,4 +1,4 @@
-# Hydra-MDP / GTRS-Dense (method_details §3): scores every vocabulary entry (vocab.size of them) with one
+# Hydra-MDP / GTRS-Dense (docs/method.md §6.2): scores every vocabulary entry (vocab.size of them) with one
 # head per sub-score (BCE against the entry's simulated labels) and an imitation head (cross-entropy
 # against softmax(-d^2 / imitation_temperature)); picks the argmax of the weighted log-score aggregation.
 # Reference d = 256, 3 layers, 8 heads, FFN 1024, head MLPs 1024 wide; scaled here to the embedded default.

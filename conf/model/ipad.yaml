@@ -1,4 +1,4 @@
-# iPad (method_details §6): K learned proposals of P pose tokens, refined `iterations` times by one shared
+# iPad (docs/method.md §6.4): K learned proposals of P pose tokens, refined `iterations` times by one shared
 # layer anchored on the current poses, and a scorer trained on online simulation of its own proposals
 # (BCE on PDMS, ego-area BCE x 2). Reference: 64 proposals, 4 iterations, d = 256; scaled here to the
 # embedded default. python train.py model=ipad

@@ -1,4 +1,4 @@
-# Transfuser (method_details §4): the imitation planner. The perception encoder's trajectory head (an MLP,
+# Transfuser (docs/method.md §6.1): the imitation planner. The perception encoder's trajectory head (an MLP,
 # L1 to the human trajectory at losses.perception.imitation) is its one proposal; it trains with the
 # perception losses alone, for stages.stage1_epochs (no stage 2). python train.py model=transfuser
 kind: transfuser

@@ -1,5 +1,5 @@
 # Every constant of the NAVSIM-compatible simulation and PDM scoring (flowr2a.sim.config.ScorerConfig),
-# at NAVSIM's values (navsim_scoring.md). Override any of them, e.g. sim.lane_keeping_deviation=0.7.
+# at NAVSIM's values (docs/scoring.md). Override any of them, e.g. sim.lane_keeping_deviation=0.7.
 vehicle: {width: 2.297, front_length: 4.049, rear_length: 1.127, wheelbase: 3.089}
 tracker:
   dt: 0.1

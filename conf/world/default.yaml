@@ -60,6 +60,57 @@ expert:
   wander_amplitude: [0.15, 0.45]
   tailgate_probability: 0.08
 
+road_users:  # where each road user starts, how big it is, how fast it goes; [low, high] ranges drawn uniformly
+  # the ego (the expert)
+  ego_junction_approach: [15.0, 95.0]  # m before its first stop line / lane end
+  ego_road_start: [60.0, 110.0]  # m along its lane on a road without a junction
+  ego_min_start: 5.0  # m from the start of its first lane, at least
+  ego_speed_fraction: [0.4, 1.0]  # of its desired speed, at the start
+  ego_min_gap: 2.5  # m, the IDM standstill gap
+  ego_max_decel: 8.0  # m/s^2, the IDM's hardest braking
+  ego_wander_length: 60.0  # m of travel per cycle of its in-lane wander
+  tailgate_headway: 0.5  # s, instead of expert.headway when it tailgates
+  tailgate_min_gap: 1.5  # m, instead of ego_min_gap when it tailgates
+  speeding_lateral_accel_factor: 1.5  # on expert.max_lateral_accel when it speeds
+  # vehicles: the ego's lead, then the traffic on every lane
+  spawn_lane_end_margin: 5.0  # m before a lane's end where no vehicle or obstacle is placed
+  lead_gap: [10.0, 45.0]  # m ahead of the ego
+  lead_brake_time: [2.0, 9.0]  # s: when a braking lead brakes
+  lead_brake_speed_fraction: [0.0, 0.4]  # of its desired speed, what it brakes to
+  vehicle_spacing: 14.0  # m between vehicles placed on one lane
+  vehicle_speed_fraction: [0.5, 1.0]  # of their desired speed, at the start
+  vehicle_size: {length: [4.2, 5.2], width: [1.8, 2.1], height: [1.5, 1.9]}  # m
+  # parked vehicles, on the rightmost lane of a road
+  parked_lane_margin: 10.0  # m from either end of the lane
+  parked_spacing: 10.0  # m from any other user placed on the lane
+  parked_kerb_overhang: [0.2, 0.6]  # m of the box beyond the lane's right edge
+  # a static obstacle: cones in a row, a barrier across the lane, or debris
+  static_on_ego_lane_probability: 0.5  # on the ego's lane ahead of it, else on any lane
+  static_distance: [20.0, 70.0]  # m ahead of the ego (or from the lane's start)
+  static_spacing: 8.0  # m from any other user placed on the lane
+  static_lateral_offset: [-0.8, 0.8]  # m from the lane centre (left +)
+  cone_count: 4
+  cone_spacing: 1.5  # m along the lane between cones
+  cone_step_aside: 0.4  # m each further cone steps back towards (and across) the lane centre
+  cone_size: {length: [0.35, 0.45], width: [0.35, 0.45], height: [0.6, 0.8]}
+  barrier_size: {length: [1.8, 3.0], width: [0.4, 0.6], height: [0.8, 1.1]}
+  generic_object_size: {length: [0.5, 1.2], width: [0.5, 1.0], height: [0.3, 0.8]}
+  # pedestrians on the crossings, and the jaywalker stepping out in front of the ego
+  pedestrian_position_std: 0.7  # m, per axis, of the walking line's offset from the crossing's
+  pedestrian_walk_speed: [1.0, 1.6]  # m/s
+  pedestrian_start_time: [-4.0, 10.0]  # s they set off (<= -3: from the start)
+  jaywalker_distance: [25.0, 60.0]  # m ahead of the ego along its path
+  jaywalker_half_crossing: 7.0  # m either side of the ego's path where the line starts and ends
+  jaywalker_walk_speed: [1.2, 2.0]  # m/s
+  jaywalker_start_time: [1.0, 7.0]  # s: when they step out
+  pedestrian_size: {length: [0.5, 0.8], width: [0.5, 0.8], height: [1.6, 1.9]}
+  # a bicycle, on the rightmost lane of a road
+  bicycle_lane_end_margin: 20.0  # m before the lane's end where it is not placed
+  bicycle_spacing: 12.0  # m from any other user placed on the lane
+  bicycle_speed_limit: [3.0, 6.0]  # m/s (times traffic.vehicle_speed_factor)
+  bicycle_edge_offset: 0.7  # m from the lane's right edge to its path
+  bicycle_size: {length: [1.7, 1.9], width: [0.6, 0.8], height: [1.5, 1.8]}
+
 log:
   frames_per_log: 4
   first_frame_time: 2.0

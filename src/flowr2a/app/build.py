@@ -12,14 +12,15 @@ from hydra.utils import to_absolute_path
 from omegaconf import DictConfig, OmegaConf
 
 from flowr2a.config_utils import check_finite, finite_number, from_dict, plain, whole_number
-from flowr2a.data.config import SamplerConfig
+from flowr2a.data.config import PairDrawsConfig
 from flowr2a.data.pipeline import available_cores, job_from_config
 from flowr2a.evaluation.proposal_metrics import EvaluationConfig
-from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.reward_encoder import RewardVariant
+from flowr2a.models.sampling_config import SamplingConfig
+from flowr2a.planners import REGISTRY
 from flowr2a.tracking import run_dirs  # noqa: F401  (the resolvers configs use: ${add:...} of some grids)
 from flowr2a.training.datamodule import DenseRewardDataModule
-from flowr2a.training.planners import PLANNER_CLASSES, check_overrides, planner_kind, planner_module
+from flowr2a.training.planners import check_overrides, planner_class, planner_kind, planner_module
 from flowr2a.training.stages import StagesConfig
 
 RUN_NUMBERS = {  # top-level knobs: (key, whole number?, null allowed?, lowest allowed)
@@ -45,7 +46,7 @@ def build_data(cfg: DictConfig):
     """The label job, data module and inference configs, checked before any data is labeled."""
     check_run_knobs(cfg)
     job, vocab = job_from_config(cfg)
-    sampler = SamplerConfig.from_dict(plain(cfg, "sampler"))
+    pair_draws = PairDrawsConfig.from_dict(plain(cfg, "pair_draws"))
     sampling = from_dict(SamplingConfig, plain(cfg, "sampling"), "sampling")
     if planner_kind(cfg) == "flowr2a":  # r_high must ask each guided reward for a declared target
         RewardVariant.from_dict(plain(cfg, "reward")).check_guided(sampling.guided_rewards)
@@ -59,7 +60,7 @@ def build_data(cfg: DictConfig):
     stages = from_dict(StagesConfig, plain(cfg, "stages"), "stages")
     label_workers = available_cores() if cfg.label_workers is None else int(cfg.label_workers)
     data = DenseRewardDataModule(
-        job, vocab, sampler, int(cfg.batch_size), int(cfg.num_workers), label_workers, stages
+        job, vocab, pair_draws, int(cfg.batch_size), int(cfg.num_workers), label_workers, stages
     )
     return job, data, sampling, evaluation
 
@@ -120,8 +121,7 @@ def labeled_splits(data: DenseRewardDataModule):
 def load_trained(module_class, checkpoint: Path, cfg: DictConfig):
     """A trained module with this config's inference knobs (a baseline's `model.inference_*`) applied."""
     module = module_class.load_from_checkpoint(checkpoint, map_location="cpu")
-    if hasattr(module, "apply_inference_knobs"):
-        module.apply_inference_knobs(plain(cfg, "model"))
+    module.apply_inference_knobs(plain(cfg, "model"))
     return module
 
 
@@ -136,11 +136,11 @@ def load_checkpoint(cfg: DictConfig):
     kind = planner_kind(cfg)
     check_readable(path)
     try:
-        module = load_trained(PLANNER_CLASSES[kind], path, cfg)
+        module = load_trained(planner_class(kind), path, cfg)
     except TypeError as error:  # the saved hyper-parameters are another planner class's arguments
         raise ValueError(
             f"checkpoint {path} does not hold a {kind} planner ({error}); pass the model= it was trained "
-            f"with (kinds: {sorted(PLANNER_CLASSES)}; FlowR2A is model=default)"
+            f"with (kinds: {sorted(REGISTRY)}; FlowR2A is model=default)"
         ) from None
     for key in ("reward", "features", "vocab") if kind == "flowr2a" else ("features", "vocab"):
         trained, given = module.hparams[key], plain(cfg, key)

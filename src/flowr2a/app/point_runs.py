@@ -28,7 +28,7 @@ from flowr2a.evaluation.evaluate import EvaluationPoint, evaluate_points
 from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
 from flowr2a.tracking.run_record import RunRecord
 from flowr2a.tracking.run_store import RunStore
-from flowr2a.training.planners import PLANNER_CLASSES, check_overrides, planner_kind
+from flowr2a.training.planners import check_overrides, planner_class, planner_kind
 
 CONF = Path(__file__).resolve().parents[3] / "conf"
 
@@ -96,7 +96,7 @@ def _evaluate(points, configs, fingerprints, pending, source: dict, checkpoint: 
     job, data, _, _ = configs[pending[0]]
     data.prepare_data()
     data.setup("test")
-    module = load_trained(PLANNER_CLASSES[planner_kind(first)], checkpoint, first)
+    module = load_trained(planner_class(planner_kind(first)), checkpoint, first)
     reused = {"status": "reused", "from_run": source["run_id"], "checkpoint": str(checkpoint), "done": True}
     records = [
         RunRecord.create(points[i].run_dir, points[i].cfg, points[i].overrides, fingerprints[i])
@@ -110,7 +110,6 @@ def _evaluate(points, configs, fingerprints, pending, source: dict, checkpoint: 
         for slot, i in enumerate(pending):
             evaluation = configs[i][3]
             groups.setdefault((evaluation.split, evaluation.batch_size), []).append(slot)
-        apply_knobs = getattr(module, "apply_inference_knobs", None)
         for (split, _), slots in groups.items():
             evaluated = [
                 EvaluationPoint(
@@ -120,7 +119,7 @@ def _evaluate(points, configs, fingerprints, pending, source: dict, checkpoint: 
             ]
             evaluate_points(
                 module.model, data.datasets[split], evaluated, job.sim, int(first.seed), data.scene_pool,
-                apply_knobs,
+                module.apply_inference_knobs,
             )  # fmt: skip
             for s, point in zip(slots, evaluated):
                 records[s].update(evaluation_seconds=point.seconds)

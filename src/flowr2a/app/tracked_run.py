@@ -19,8 +19,8 @@ from omegaconf import DictConfig
 
 from flowr2a.app.build import build, check_readable, check_run_knobs, load_trained, logger_for
 from flowr2a.config_utils import plain
-from flowr2a.data.store_files import exclusive
 from flowr2a.evaluation.evaluate import EvaluationPoint, evaluate_points, results_table
+from flowr2a.file_io import exclusive
 from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
 from flowr2a.tracking.run_record import RunRecord
 from flowr2a.tracking.run_store import RunStore

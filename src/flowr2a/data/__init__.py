@@ -1,1 +1,1 @@
-"""The dense action-reward dataset: vocabulary, model inputs and targets, labeling, store, sampler."""
+"""The dense action-reward dataset: vocabulary, model inputs and targets, labeling, store, pair draws."""

@@ -1,5 +1,5 @@
 """Configuration of the dense action-reward dataset: which scenes, how they are labeled and stored, and how
-(a, r) pairs are drawn from them. `conf/data/*.yaml` and `conf/sampler/*.yaml` hold the same fields.
+(a, r) pairs are drawn from them. `conf/data/*.yaml` and `conf/pair_draws/*.yaml` hold the same fields.
 """
 
 from __future__ import annotations
@@ -68,8 +68,8 @@ class DataConfig:
 
 
 @dataclass(frozen=True)
-class SamplerConfig:
-    """Inverse-density sampling of (a, r) pairs: w(s) ~ 1 / (p(s) + eps)^alpha (paper eq. "idsw")."""
+class PairDrawsConfig:
+    """Inverse-density draws of (a, r) pairs: w(s) ~ 1 / (p(s) + eps)^alpha (paper eq. "idsw")."""
 
     alpha: float = 0.6  # 0: uniform over trajectories; 1: uniform over score bins
     eps: float = 1e-3  # added to the density before inverting
@@ -79,16 +79,16 @@ class SamplerConfig:
 
     def __post_init__(self):
         if not 0.0 <= self.alpha <= 1.0:
-            raise ValueError(f"sampler.alpha={self.alpha} must be in [0, 1]")
+            raise ValueError(f"pair_draws.alpha={self.alpha} must be in [0, 1]")
         if self.eps <= 0:
-            raise ValueError(f"sampler.eps={self.eps} must be > 0")
+            raise ValueError(f"pair_draws.eps={self.eps} must be > 0")
         for name in ("decoder_draws", "selector_draws"):
             if getattr(self, name) < 0:
-                raise ValueError(f"sampler.{name}={getattr(self, name)} must be >= 0")
+                raise ValueError(f"pair_draws.{name}={getattr(self, name)} must be >= 0")
 
     @classmethod
-    def from_dict(cls, data) -> SamplerConfig:
-        return from_dict(cls, data, "sampler")
+    def from_dict(cls, data) -> PairDrawsConfig:
+        return from_dict(cls, data, "pair_draws")
 
 
 @dataclass(frozen=True)

@@ -9,9 +9,9 @@ import numpy as np
 import torch
 from torch.utils.data import DataLoader, Dataset
 
-from flowr2a.data.config import SamplerConfig
+from flowr2a.data.config import PairDrawsConfig
 from flowr2a.data.label_schema import BINARY, METRICS, bits_at, decode
-from flowr2a.data.sampler import draw_pairs
+from flowr2a.data.pair_draws import draw_pairs
 from flowr2a.data.store import SplitStore
 from flowr2a.data.vocabulary import gtrs_view
 
@@ -25,10 +25,14 @@ DRAWS = ("decoder", "selector")
 
 class DenseRewardDataset(Dataset):
     def __init__(
-        self, split: SplitStore, vocab: np.ndarray, sampler: SamplerConfig, vocab_metrics: tuple[str, ...] = ()
+        self,
+        split: SplitStore,
+        vocab: np.ndarray,
+        pair_draws: PairDrawsConfig,
+        vocab_metrics: tuple[str, ...] = (),
     ):
         self.split = split
-        self.sampler = sampler
+        self.pair_draws = pair_draws
         self.vocab_metrics = check_vocab_metrics(vocab_metrics)  # labels of the whole vocabulary per scene
         self.vocab_poses = np.ascontiguousarray(gtrs_view(vocab))  # (V, 8, 3) at 0.5 s; checks the shape
         stored = split.shards[0].arrays["vocab.density"].shape[1]
@@ -48,7 +52,7 @@ class DenseRewardDataset(Dataset):
         batch = {f"input/{name}": _standard(self.split.gather(name, scenes)) for name in INPUT_FIELDS}
         batch.update({f"target/{name}": _standard(self.split.gather(name, scenes)) for name in TARGET_FIELDS})
         batch["scene_index"] = scenes
-        draws = draw_pairs(self.split.gather("vocab.density", scenes), self.sampler)
+        draws = draw_pairs(self.split.gather("vocab.density", scenes), self.pair_draws)
         for prefix, entries in zip(DRAWS, draws):
             batch[f"{prefix}/index"] = entries  # (B, n)
             batch[f"{prefix}/trajectory"] = self.vocab_poses[entries]  # (B, n, 8, 3)

@@ -1,5 +1,5 @@
 """Per-scene density of the vocabulary's scores, stored at labeling time so that the rebalancing strength
-alpha (a searched, training-time knob) is applied only when pairs are drawn (`sampler.py`)."""
+alpha (a searched, training-time knob) is applied only when pairs are drawn (`pair_draws.py`)."""
 
 from __future__ import annotations
 

@@ -122,3 +122,25 @@ def _worst_movable(order: np.ndarray, labels: np.ndarray, k: int, n: int) -> lis
             f"only {len(taken)} of {n} empty clusters could be refilled: too few distinct points"
         )
     return taken
+
+
+def kmeans_anchors(trajectories: np.ndarray, k: int, iterations: int, seed: int) -> np.ndarray:
+    """(N, P, 3) human trajectories -> (k, P, 3) float32 centres: clustered on xy (DiffusionDrive's 2P-d
+    vectors), each centre the mean of its members, headings averaged through sin / cos."""
+    if len(trajectories) < k:
+        raise ValueError(
+            f"model.num_anchors={k} k-means anchors need at least {k} training trajectories; "
+            f"the train split has {len(trajectories)}"
+        )
+    xy = np.ascontiguousarray(trajectories[..., :2].reshape(len(trajectories), -1), dtype=np.float32)
+    labels = kmeans(xy, k, iterations, np.random.default_rng(seed))  # (N,)
+    count = np.bincount(labels, minlength=k)[:, None]  # (k, 1), every cluster non-empty
+
+    def mean(values: np.ndarray) -> np.ndarray:  # (N, P) -> (k, P)
+        sums = np.zeros((k, values.shape[1]))
+        np.add.at(sums, labels, values)
+        return sums / count
+
+    x, y, heading = np.moveaxis(trajectories.astype(np.float64), -1, 0)  # (N, P) each
+    centres = [mean(x), mean(y), np.arctan2(mean(np.sin(heading)), mean(np.cos(heading)))]
+    return np.stack(centres, axis=-1).astype(np.float32)  # (k, P, 3)

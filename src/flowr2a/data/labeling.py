@@ -13,9 +13,9 @@ from flowr2a.data.density import score_density
 from flowr2a.data.features import FeatureConfig, build_features
 from flowr2a.data.label_schema import encode
 from flowr2a.sim.config import ScorerConfig
+from flowr2a.sim.reference_planner import planned_log
 from flowr2a.sim.scorer import score_sets
 from flowr2a.world.config import WorldConfig
-from flowr2a.world.generator import generate_log
 from flowr2a.world.scene import Scene
 
 SCENE_PREFIX = "scene/"  # chunk keys of stored scenes: scene/<frame>/<field>
@@ -59,7 +59,7 @@ def label_scene(scene: Scene, vocab: np.ndarray, job: LabelJob) -> dict[str, np.
 
 def label_log(split: str, log_index: int, vocab: np.ndarray, job: LabelJob) -> dict[str, np.ndarray]:
     """All scenes of one log stacked on a leading (frames,) axis, plus the scenes' own arrays if stored."""
-    scenes = generate_log(job.world, job.data.seed, split, log_index)
+    scenes = planned_log(job.world, job.data.seed, split, log_index, job.sim)
     rows = [label_scene(scene, vocab, job) for scene in scenes]
     chunk = {key: np.stack([row[key] for row in rows]) for key in rows[0]}
     chunk["log_index"] = np.full(len(scenes), log_index, dtype=IDENTIFIER_DTYPES["log_index"])

@@ -33,13 +33,14 @@ from flowr2a.data.store import (
     open_split,
     store_path,
 )
-from flowr2a.data.store_files import StoreError, exclusive, read_json, sha256_of
+from flowr2a.data.store_files import StoreError, read_json
 from flowr2a.data.vocabulary import VocabConfig, build_vocabulary
 from flowr2a.data.vocabulary_file import load_vocabulary, save_vocabulary
+from flowr2a.file_io import exclusive, sha256_of
+from flowr2a.fingerprint import canonical, fingerprint
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.scorer import required_steps
-from flowr2a.tracking.fingerprint import canonical, fingerprint
-from flowr2a.world.config import WorldConfig
+from flowr2a.world.config import WorldConfig, legacy_fingerprint_form
 
 
 def job_from_config(cfg: DictConfig) -> tuple[LabelJob, VocabConfig]:
@@ -70,7 +71,7 @@ def store_configs(job: LabelJob, vocab: VocabConfig) -> dict:
     vocab_content = {k: v for k, v in canonical(vocab).items() if k not in VOCAB_REPORT_ONLY}
     return {
         "format_version": FORMAT_VERSION,
-        "world": job.world,
+        "world": legacy_fingerprint_form(job.world),
         "vocab": vocab_content,
         "sim": job.label_scorer,
         "features": job.features,
@@ -112,7 +113,7 @@ def ensure_vocabulary(path: Path, job: LabelJob, vocab_cfg: VocabConfig) -> np.n
     target = path / "vocabulary.npy"
     with exclusive(path / "store.lock"):
         if not target.exists():
-            vocab_fp = fingerprint(world=job.world, vocab=vocab_cfg)
+            vocab_fp = fingerprint(world=legacy_fingerprint_form(job.world), vocab=vocab_cfg)
             save_vocabulary(target, build_vocabulary(job.world, vocab_cfg), vocab_fp)
     return load_vocabulary(target, expected_size=vocab_cfg.size)
 

@@ -1,4 +1,4 @@
-"""Model inputs from an AgentInput: a simulated perception BEV and the ego status (method_details §1.2).
+"""Model inputs from an AgentInput: a simulated perception BEV and the ego status (docs/method.md §2).
 
 The world has no cameras or LiDAR, so the BEV input stands in for them: what a tracker and an HD map
 would give, imperfectly. Objects are seen only within `sensor_range` of the ego, are missed with

@@ -17,7 +17,8 @@ import numpy as np
 
 from flowr2a.data.config import ShardSpec
 from flowr2a.data.labeling import SCENE_PREFIX
-from flowr2a.data.store_files import StoreError, exclusive, file_record, open_npz, write_json, write_npz
+from flowr2a.data.store_files import StoreError, file_record, open_npz, write_json, write_npz
+from flowr2a.file_io import exclusive
 
 
 class ShardWriter:

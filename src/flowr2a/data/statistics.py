@@ -1,5 +1,5 @@
 """Statistics of a labeled split: how the vocabulary's rewards are distributed, how often and from which
-horizon step each hard constraint is violated, per scene type, and what the sampler's alpha does to the
+horizon step each hard constraint is violated, per scene type, and what the pair draws' alpha does to the
 score distribution of the drawn pairs."""
 
 from __future__ import annotations
@@ -7,7 +7,7 @@ from __future__ import annotations
 import numpy as np
 
 from flowr2a.data.label_schema import BINARY, TERNARY, bits_at, decode, unpack_ego_area
-from flowr2a.data.sampler import inverse_density_weights
+from flowr2a.data.pair_draws import inverse_density_weights
 from flowr2a.data.store import SplitStore
 
 HARD_CONSTRAINTS = ("nc", "dac", "ddc", "tlc", "ttc")  # the multiplicative gates of EPDMS

@@ -20,7 +20,8 @@ from pathlib import Path
 import numpy as np
 
 from flowr2a.data.config import ShardSpec
-from flowr2a.data.store_files import StoreError, exclusive, open_npy, read_json, verify_file, write_json
+from flowr2a.data.store_files import StoreError, open_npy, read_json, verify_file, write_json
+from flowr2a.file_io import exclusive
 from flowr2a.world.scene import Scene
 
 FORMAT_VERSION = 1

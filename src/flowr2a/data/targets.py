@@ -1,6 +1,6 @@
 """Training targets of the perception heads and the imitation anchor, read from the Scene (ground truth).
 
-These are NAVSIM Transfuser's targets (method_details §4), exact at t0, with no sensor noise. They read the
+These are NAVSIM Transfuser's targets (docs/method.md §2), exact at t0, with no sensor noise. They read the
 Scene itself and never go through the AgentInput: inputs and targets are separate code paths.
 
 `bev_semantic` (H, W) uint8, painted in this order (later classes overwrite earlier ones):

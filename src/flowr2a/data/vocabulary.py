@@ -1,5 +1,5 @@
 """The trajectory vocabulary: V four-second ego trajectories, k-means centres of expert and perturbed
-expert trajectories (paper, "Dense Action-Reward Pairs"; GTRS, navsim_scoring.md §7.1).
+expert trajectories (paper, "Dense Action-Reward Pairs"; GTRS, docs/method.md §3).
 
 Convention (GTRS): float32 (V, 40, 3) = (x, y, heading) at t = 0.1 ... 4.0 s (10 Hz) in the ego rear-axle
 frame at t0; `gtrs_view` gives the (V, 8, 3) poses at 0.5 s that planners output and are compared on.
@@ -137,7 +137,7 @@ def human_futures(
     """(M, 40, 3) logged ego futures of every frame of `num_logs` logs and (M,) the ego speeds at t0."""
     futures, speeds = [], []
     for log_index in range(num_logs):
-        scenes = generate_log(world_cfg, seed, split, log_index, with_reference=False)
+        scenes = generate_log(world_cfg, seed, split, log_index)
         futures += [s.human_future for s in scenes]
         speeds += [float(s.ego_state[3]) for s in scenes]
         if on_log is not None:

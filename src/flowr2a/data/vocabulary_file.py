@@ -13,8 +13,8 @@ from pathlib import Path
 
 import numpy as np
 
-from flowr2a.data.store_files import write_atomically
 from flowr2a.data.vocabulary import NUM_POSES, gtrs_view
+from flowr2a.file_io import write_atomically
 
 
 def sidecar_path(path: str | Path) -> Path:

@@ -27,9 +27,9 @@ from tqdm import tqdm
 
 from flowr2a.data.config import SPLITS
 from flowr2a.data.dataset import DenseRewardDataset
-from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.flowr2a import FlowR2A
 from flowr2a.models.reward_encoder import RewardSpec, RewardVariant
+from flowr2a.models.sampling_config import SamplingConfig
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.scene_pool import ScenePool
 from flowr2a.sim.scorer import score_sets

@@ -17,7 +17,6 @@ from itertools import islice
 
 import numpy as np
 import torch
-from torch import nn
 from tqdm import tqdm
 
 from flowr2a.data.dataset import DenseRewardDataset
@@ -28,8 +27,9 @@ from flowr2a.evaluation.proposal_metrics import (
     metrics_of_scored,
     selection_metrics,
 )
-from flowr2a.flow.sampler import SamplingConfig
-from flowr2a.models.flowr2a import FlowR2A
+from flowr2a.models.planner import Planner
+from flowr2a.models.sampling_config import SamplingConfig
+from flowr2a.planners import display_name
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.scene_pool import ScenePool
 from flowr2a.sim.scorer import score_sets
@@ -53,7 +53,7 @@ class EvaluationPoint:
 
 @torch.no_grad()
 def evaluate_planner(
-    model: FlowR2A | nn.Module,
+    model: Planner,
     dataset: DenseRewardDataset,
     sampling: SamplingConfig,
     cfg: EvaluationConfig,
@@ -64,8 +64,7 @@ def evaluate_planner(
     """Means over the split's scenes of `selected@k/...`, `proposals/...`, `oracle/...` and `anchor/...`,
     and the per-component latency of planning one scene (`latency/<component>_ms`, medians).
 
-    `model`: FlowR2A or a baseline planner; any model with `encode_scene(batch)` and
-    `propose(features, sampling, generator)` (and, for its latency, FlowR2A's steps or `timed_plan`)."""
+    `model`: FlowR2A or a baseline planner: any `flowr2a.models.planner.Planner`."""
     point = EvaluationPoint(sampling, cfg)
     evaluate_points(model, dataset, [point], scorer, seed, pool)
     return point.metrics
@@ -73,7 +72,7 @@ def evaluate_planner(
 
 @torch.no_grad()
 def evaluate_points(
-    model: FlowR2A | nn.Module,
+    model: Planner,
     dataset: DenseRewardDataset,
     points: list[EvaluationPoint],
     scorer: ScorerConfig,
@@ -173,14 +172,10 @@ def scene_records(scene, anchor, proposals, selector_scores, cfgs, scorer: Score
     ]
 
 
-PLANNER_NAMES = {"flowr2a": "FlowR2A", "transfuser": "Transfuser", "hydra_mdp": "Hydra-MDP",
-                 "diffusiondrive": "DiffusionDrive", "ipad": "iPad"}  # fmt: skip
-
-
 def results_table(metrics: dict[str, float], planner: str = "flowr2a") -> str:
     """Markdown: the planner's selected trajectory (Table 1 / 2 columns) beside the imitation anchor."""
     columns = ("pdms", "epdms", "nc", "dac", "ddc", "tlc", "ep", "ttc", "lk", "hc", "c")
-    name = PLANNER_NAMES.get(planner, planner)
+    name = display_name(planner)
     rows = [(f"{name} (selected of all)", "selected@all/"), ("imitation anchor", "anchor/")]
     lines = [
         "| planner | " + " | ".join(c.upper() for c in columns) + " |",

@@ -1,1 +1,1 @@
-"""Flow matching for trajectories: the normalised codec, the probability path and loss, and the sampler."""
+"""Flow matching for trajectories: the normalised codec, the probability path and loss, the Euler solver."""

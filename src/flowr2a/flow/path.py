@@ -23,7 +23,7 @@ def interpolate(x: Tensor, eps: Tensor, t: Tensor) -> Tensor:
 def velocity_from_x(x_pred: Tensor, z_t: Tensor, t: Tensor, min_denominator: float = 0.0) -> Tensor:
     """v = (x_pred - z_t) / max(1 - t, min_denominator). x_pred, z_t (B, N, 8, 4); t (B, N).
 
-    min_denominator = 0 is the exact conversion the sampler uses (it never evaluates at t = 1).
+    min_denominator = 0 is the exact conversion the Euler solver uses (it never evaluates at t = 1).
     """
     denominator = (1 - _expand_time(t, z_t)).clamp_min(min_denominator)  # (B, N, 1, 1)
     return (x_pred - z_t) / denominator
@@ -36,8 +36,8 @@ def flow_loss(x_pred: Tensor, x: Tensor, eps: Tensor, t: Tensor, min_denominator
     x error is 1 / (1 - t)^2. Clipping the denominator caps that weight at 1 / min_denominator^2 (400).
     The target uses the same clipped conversion of the true x, so for t < 1 - min_denominator it is exactly
     x - eps, and above it the clip only caps the weight instead of biasing the target: a perfect x_pred still
-    scores 0. The clip belongs to the loss only: at inference the sampler never evaluates t = 1 and its last
-    step must land exactly on x_pred, which a clipped denominator would not do.
+    scores 0. The clip belongs to the loss only: at inference the Euler solver never evaluates t = 1 and its
+    last step must land exactly on x_pred, which a clipped denominator would not do.
     """
     z_t = interpolate(x, eps, t)  # (B, N, 8, 4)
     v_pred = velocity_from_x(x_pred, z_t, t, min_denominator)

@@ -1,4 +1,4 @@
-"""Trajectory representation for the flow model (method notes §1.2, paper App. "Trajectory Representation").
+"""Trajectory representation for the flow model (docs/method.md §4, paper App. "Trajectory Representation").
 
 A trajectory is 8 ego-frame poses (x, y, heading) at 0.5 s. The flow model sees 4 dims per pose:
 (x_n, y_n, sin h, cos h), with x_n = range * (2 (x + x_offset) / x_span - 1), i.e. for range 2

@@ -1,9 +1,9 @@
-"""DiffusionDrive, the anchor-based planner (method_details §2, `TrajectoryHead` of hustvl/DiffusionDrive;
+"""DiffusionDrive, the anchor-based planner (docs/method.md §6.3, `TrajectoryHead` of hustvl/DiffusionDrive;
 paper Tables 1 and 3).
 
-Anchors: K k-means centres of the training split's human trajectories (`kmeans_anchors`, xy clustered as
-DiffusionDrive does, headings averaged on the circle), computed when training starts and kept in a
-persistent buffer, so they travel inside the checkpoint.
+Anchors: K k-means centres of the training split's human trajectories (`flowr2a.data.kmeans.kmeans_anchors`,
+xy clustered as DiffusionDrive does, headings averaged on the circle), computed when training starts and
+kept in a persistent buffer, so they travel inside the checkpoint.
 
 Training, per scene:
   1. Truncated diffusion: t ~ U{0 .. train_max_timestep - 1} of a DDPM schedule of num_train_timesteps
@@ -39,18 +39,19 @@ import dataclasses
 import math
 from dataclasses import dataclass, field
 
-import numpy as np
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
 
 from flowr2a.config_utils import from_dict
 from flowr2a.data.features import FeatureConfig
-from flowr2a.data.kmeans import kmeans
-from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.flow.trajectory_codec import TrajectoryCodec
+from flowr2a.models.embeddings import PoseEmbedding, sinusoidal_embedding
 from flowr2a.models.perception import POSE_DIMS, PerceptionConfig, PerceptionEncoder, SceneFeatures
+from flowr2a.models.sampling_config import SamplingConfig
 from flowr2a.models.selector import waypoint_grid
+
+TIME_MAX_PERIOD = 10_000.0  # longest period of the diffusion step's sinusoid (the DDPM time embedding)
 
 
 @dataclass(frozen=True)
@@ -129,29 +130,6 @@ class DiffusionDriveConfig:
         )
 
 
-# ============================================================================================ anchors
-def kmeans_anchors(trajectories: np.ndarray, k: int, iterations: int, seed: int) -> np.ndarray:
-    """(N, P, 3) human trajectories -> (k, P, 3) float32 centres: clustered on xy (DiffusionDrive's 2P-d
-    vectors), each centre the mean of its members, headings averaged through sin / cos."""
-    if len(trajectories) < k:
-        raise ValueError(
-            f"model.num_anchors={k} k-means anchors need at least {k} training trajectories; "
-            f"the train split has {len(trajectories)}"
-        )
-    xy = np.ascontiguousarray(trajectories[..., :2].reshape(len(trajectories), -1), dtype=np.float32)
-    labels = kmeans(xy, k, iterations, np.random.default_rng(seed))  # (N,)
-    count = np.bincount(labels, minlength=k)[:, None]  # (k, 1), every cluster non-empty
-
-    def mean(values: np.ndarray) -> np.ndarray:  # (N, P) -> (k, P)
-        sums = np.zeros((k, values.shape[1]))
-        np.add.at(sums, labels, values)
-        return sums / count
-
-    x, y, heading = np.moveaxis(trajectories.astype(np.float64), -1, 0)  # (N, P) each
-    centres = [mean(x), mean(y), np.arctan2(mean(np.sin(heading)), mean(np.cos(heading)))]
-    return np.stack(centres, axis=-1).astype(np.float32)  # (k, P, 3)
-
-
 # ============================================================================================= losses
 def positive_modes(anchors: Tensor, human: Tensor) -> Tensor:
     """Winner-takes-all assignment: (K, P, 3), (B, P, 3) -> (B,) the anchor nearest the human trajectory
@@ -191,34 +169,6 @@ def trajectory_losses(
 
 
 # ============================================================================================== model
-def sinusoidal(t: Tensor, dim: int) -> Tensor:
-    """(B,) integer steps -> (B, dim) sin / cos at geometric frequencies (the DDPM time embedding)."""
-    half = dim // 2
-    freqs = torch.exp(-math.log(10000.0) * torch.arange(half, device=t.device) / half)  # (half,)
-    phase = t.float()[:, None] * freqs  # (B, half)
-    return torch.cat([phase.sin(), phase.cos()], dim=-1)
-
-
-class WaypointEmbedding(nn.Module):
-    """(B, K, P, 2) normalised xy -> (B, K, D): per-coordinate sine features, flattened, then an MLP."""
-
-    def __init__(self, cfg: DiffusionDriveConfig):
-        super().__init__()
-        self.register_buffer("freqs", math.pi * 2.0 ** torch.arange(cfg.pose_frequencies), persistent=False)
-        d = cfg.d_model
-        self.mlp = nn.Sequential(
-            nn.Linear(cfg.num_poses * 4 * cfg.pose_frequencies, d),
-            nn.ReLU(),
-            nn.LayerNorm(d),
-            nn.Linear(d, d),
-        )
-
-    def forward(self, xy: Tensor) -> Tensor:
-        phase = xy[..., None] * self.freqs  # (B, K, P, 2, F)
-        features = torch.cat([phase.sin(), phase.cos()], dim=-1)  # (B, K, P, 2, 2F)
-        return self.mlp(features.flatten(2))  # (B, K, D)
-
-
 class CascadeLayer(nn.Module):
     def __init__(self, cfg: DiffusionDriveConfig):
         super().__init__()
@@ -290,7 +240,10 @@ class DiffusionDrive(nn.Module):
         )
         self.agent_proj = nn.Linear(d_ctx, d) if d_ctx != d else nn.Identity()
         self.ego_proj = nn.Linear(d_ctx, d) if d_ctx != d else nn.Identity()
-        self.query_embed = WaypointEmbedding(cfg)
+        self.query_embed = PoseEmbedding(  # a mode's normalised xy waypoints as one token, no heading
+            cfg.pose_frequencies, cfg.d_model, num_waypoints=cfg.num_poses, coord_scale=1.0, clamp=False,
+            heading=False, per_coordinate=True, layer_norm=True,
+        )  # fmt: skip
         self.time_embed = nn.Sequential(
             nn.Linear(cfg.d_time, cfg.ffn_dim), nn.Mish(), nn.Linear(cfg.ffn_dim, d)
         )
@@ -341,7 +294,8 @@ class DiffusionDrive(nn.Module):
         bev = self.bev_proj(features.bev_features)  # (B, D, Hf, Wf)
         agents = self.agent_proj(features.agents)  # (B, A, D)
         ego = self.ego_proj(features.ego_query)[:, None]  # (B, 1, D)
-        time = self.time_embed(sinusoidal(t, self.cfg.d_time))  # (B, D)
+        steps = sinusoidal_embedding(t, self.cfg.d_time, max_period=TIME_MAX_PERIOD, cos_first=False)
+        time = self.time_embed(steps)  # (B, d_time) -> (B, D)
         q = self.query_embed(self._normalise(waypoints))  # (B, K, D)
         out = []
         for layer in self.layers:

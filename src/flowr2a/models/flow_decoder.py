@@ -20,11 +20,17 @@ N * 8 tokens of a scene are one query sequence over that scene's keys and values
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+
+from flowr2a.flow.euler_solver import DecoderFn
+from flowr2a.models.embeddings import sinusoidal_embedding
+
+MAX_PERIOD = 10_000.0  # longest period of the pose and time sinusoids
 
 
 @dataclass
@@ -50,14 +56,6 @@ class FlowDecoderConfig:
             raise ValueError(f"d_time={self.d_time} must be even")
         if not 0.0 <= self.agent_dropout < 1.0:
             raise ValueError(f"agent_dropout={self.agent_dropout} must be in [0, 1)")
-
-
-def sinusoidal_embedding(values: Tensor, dim: int, max_period: float = 10000.0) -> Tensor:
-    """(...) -> (..., dim): [sin(v f_i), cos(v f_i)] with f_i = max_period^(-i / (dim / 2)), i < dim / 2."""
-    half = dim // 2
-    freqs = torch.exp(-math.log(max_period) * torch.arange(half, device=values.device) / half)  # (half,)
-    angles = values.unsqueeze(-1).float() * freqs  # (..., half)
-    return torch.cat([torch.sin(angles), torch.cos(angles)], dim=-1)
 
 
 def modulate(x: Tensor, shift: Tensor, scale: Tensor) -> Tensor:
@@ -162,7 +160,9 @@ class FlowDecoder(nn.Module):
     def embed_poses(self, z_t: Tensor) -> Tensor:
         """(B, N, W, 4) -> (B, N, W, D): per-dim sinusoid and raw value, an MLP, the waypoint embedding."""
         cfg = self.cfg
-        sines = sinusoidal_embedding(z_t * cfg.pose_scale, 2 * cfg.pose_frequencies)  # (B, N, W, 4, 2F)
+        sines = sinusoidal_embedding(
+            z_t * cfg.pose_scale, 2 * cfg.pose_frequencies, max_period=MAX_PERIOD, cos_first=False
+        )  # (B, N, W, 4, 2F)
         features = torch.cat([sines, z_t.unsqueeze(-1)], dim=-1).flatten(-2)  # (B, N, W, 4 (2F + 1))
         return self.pose_embed(features) + self.waypoint_embed  # (B, N, W, D)
 
@@ -173,7 +173,9 @@ class FlowDecoder(nn.Module):
         x = self.embed_poses(z_t)  # (B, N, W, D)
         # 2. Modulation signal: concat(time embedding, reward condition), one per proposal.
         time_emb = self.time_mlp(
-            sinusoidal_embedding(t * self.cfg.time_scale, self.cfg.d_time)
+            sinusoidal_embedding(
+                t * self.cfg.time_scale, self.cfg.d_time, max_period=MAX_PERIOD, cos_first=False
+            )
         )  # (B, N, d_time)
         signal = torch.cat([time_emb, cond], dim=-1)  # (B, N, d_time + C)
         # 3. Scene tokens in the model width, once per scene.
@@ -184,3 +186,23 @@ class FlowDecoder(nn.Module):
         # 4. Final AdaLN and the linear head give the predicted clean trajectory.
         shift, scale = self.modulation_out(signal).unsqueeze(2).chunk(2, dim=-1)  # each (B, N, 1, D)
         return self.head(modulate(self.norm_out(x), shift, scale))  # (B, N, W, 4)
+
+
+def guided_decoder_fn(
+    decoder: Callable[..., Tensor], cond_high: Tensor, cond_null: Tensor, context: Tensor, agents: Tensor
+) -> DecoderFn:
+    """A FlowDecoder as the Euler solver's decoder_fn, its conditions and scene tokens bound: cond_high,
+    cond_null (B, N, C) per proposal index; scene (B, T | A, D).
+
+    The solver's doubled proposal axis [conditional slots, null slots] gets [r_high, null] conditions and
+    shares the scene tokens like any other proposals.
+    """
+
+    def decoder_fn(z: Tensor, t: Tensor, proposals: Tensor, with_null: bool) -> Tensor:
+        index = proposals[..., None].expand(-1, -1, cond_high.shape[-1])  # (B, M, C)
+        cond = torch.gather(cond_high, 1, index)
+        if with_null:
+            cond = torch.cat([cond, torch.gather(cond_null, 1, index)], dim=1)  # (B, 2M, C)
+        return decoder(z, t, cond, context, agents)
+
+    return decoder_fn

@@ -18,12 +18,13 @@ from torch import Tensor, nn
 
 from flowr2a.config_utils import from_dict
 from flowr2a.data.features import FeatureConfig
+from flowr2a.flow.euler_solver import sample
 from flowr2a.flow.path import flow_loss, interpolate
-from flowr2a.flow.sampler import SamplingConfig, guided_decoder_fn, sample
 from flowr2a.flow.trajectory_codec import TrajectoryCodec
-from flowr2a.models.flow_decoder import FlowDecoder, FlowDecoderConfig
+from flowr2a.models.flow_decoder import FlowDecoder, FlowDecoderConfig, guided_decoder_fn
 from flowr2a.models.perception import FEATURE_DERIVED, PerceptionConfig, PerceptionEncoder, SceneFeatures
 from flowr2a.models.reward_encoder import SAMPLED, RewardEncoder, RewardEncoderConfig, RewardVariant
+from flowr2a.models.sampling_config import SamplingConfig
 from flowr2a.models.selector import ModeSelector, SelectorConfig, final_score
 
 
@@ -212,3 +213,15 @@ class FlowR2A(nn.Module):
         """N proposals (B, N, 8, 3) and their selector scores (B, N)."""
         proposals = self.sample_proposals(features, sampling, generator)
         return proposals, self.selection_scores(features, proposals, sampling.score_weights)
+
+    # The paper's Table 7 breakdown of planning one scene.
+    LATENCY_STEPS = ("perception", "reward_encoder", "denoising", "selector")
+
+    @torch.no_grad()
+    def timed_plan(self, batch: dict[str, Tensor], sampling: SamplingConfig, step) -> None:
+        """The steps of `propose` from the batch, one `step(name, fn)` per LATENCY_STEPS entry."""
+        features = step("perception", lambda: self.encode_scene(batch))
+        target, t_init = sampling.draw_controls(features.anchor.shape[0])  # (B, N) each
+        conditions = step("reward_encoder", lambda: self.guidance_conditions(target, sampling.guided_rewards))
+        proposals = step("denoising", lambda: self.denoise(features, conditions, t_init, sampling))
+        step("selector", lambda: self.selection_scores(features, proposals, sampling.score_weights))

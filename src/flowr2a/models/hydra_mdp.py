@@ -1,4 +1,4 @@
-"""Hydra-MDP, the scoring-based planner (method_details §3, GTRS-Dense's `hydra_model.py`; paper Table 1).
+"""Hydra-MDP, the scoring-based planner (docs/method.md §6.2, GTRS-Dense's `hydra_model.py`; paper Table 1).
 
 Every entry of the fixed trajectory vocabulary (V x 8 x 3, the dataset's) is a candidate:
 
@@ -34,12 +34,11 @@ from torch import Tensor, nn
 
 from flowr2a.config_utils import from_dict
 from flowr2a.data.features import FeatureConfig
-from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.perception import POSE_DIMS, PerceptionConfig, PerceptionEncoder, SceneFeatures
+from flowr2a.models.sampling_config import SamplingConfig
 
 GATES = ("nc", "nc_v1", "dac", "ddc", "ddc_v1", "tlc")  # multiplicative in PDMS / EPDMS
 AVERAGED = ("ep", "ep_v1", "ttc", "ttc_v1", "c", "lk", "hc")  # weighted average in PDMS / EPDMS
-TERNARY = ("nc", "nc_v1", "ddc", "ddc_v1")  # labels {0, 0.5, 1}: target [label == 1], as GTRS
 IMITATION, AVERAGE = "imi", "average"  # the inference weights that are not a sub-score head
 
 

@@ -1,4 +1,4 @@
-"""iPad, the iterative proposal-centric planner (method_details §6, Kguo-cs/iPad's `pad_model.py` and
+"""iPad, the iterative proposal-centric planner (docs/method.md §6.4, Kguo-cs/iPad's `pad_model.py` and
 `traj_refiner.py`): a fixed set of learned proposals refined in a loop, and a scorer trained on online
 simulation of the model's own proposals.
 
@@ -42,14 +42,15 @@ from torch import Tensor, nn
 
 from flowr2a.config_utils import from_dict
 from flowr2a.data.features import FeatureConfig
-from flowr2a.flow.sampler import SamplingConfig
+from flowr2a.data.label_schema import TERNARY
+from flowr2a.models.embeddings import PoseEmbedding
 from flowr2a.models.perception import POSE_DIMS, PerceptionConfig, PerceptionEncoder, SceneFeatures
+from flowr2a.models.sampling_config import SamplingConfig
 from flowr2a.models.selector import waypoint_grid
 
 # What the scorer can be trained on: the scorer's per-trajectory metrics (flowr2a.sim.result).
 SCORE_METRICS = ("nc", "nc_v1", "dac", "ddc", "tlc", "ttc", "ttc_v1", "ep", "ep_v1", "lk", "c", "hc", "pdms",
                  "epdms")  # fmt: skip
-TERNARY = ("nc", "nc_v1", "ddc")  # labels {0, 0.5, 1}: target [label == 1]
 EGO_AREA = "ego_area"  # (P, 8, 2) flags [non-drivable, off-route]
 
 
@@ -151,32 +152,13 @@ def score_losses(logits: dict[str, Tensor], labels: dict[str, Tensor], cfg: IPad
     out = {}
     for name in dict.fromkeys(cfg.score_names):
         target = labels[name].float()
-        target = (target == 1.0).float() if name in TERNARY else target
+        target = (target == 1.0).float() if name in TERNARY else target  # labels {0, 0.5, 1}: [label == 1]
         out[name] = F.binary_cross_entropy_with_logits(logits[name], target)
     out[EGO_AREA] = F.binary_cross_entropy_with_logits(logits[EGO_AREA], labels[EGO_AREA].float())
     return out
 
 
 # ============================================================================================== model
-class PoseEmbedding(nn.Module):
-    """(..., 3) poses -> (..., D): sine features of xy / coord_scale and of the heading, then an MLP."""
-
-    def __init__(self, cfg: IPadConfig):
-        super().__init__()
-        self.scale = cfg.coord_scale
-        self.register_buffer("freqs", math.pi * 2.0 ** torch.arange(cfg.pose_frequencies), persistent=False)
-        self.mlp = nn.Sequential(
-            nn.Linear(6 * cfg.pose_frequencies, cfg.d_model), nn.ReLU(), nn.Linear(cfg.d_model, cfg.d_model)
-        )
-
-    def forward(self, poses: Tensor) -> Tensor:
-        phase = (poses[..., :2, None] / self.scale) * self.freqs  # (..., 2, F)
-        harmonics = torch.arange(1, len(self.freqs) + 1, device=poses.device)
-        heading = poses[..., 2:3] * harmonics  # (..., F): periodic in the heading
-        features = [phase.sin().flatten(-2), phase.cos().flatten(-2), heading.sin(), heading.cos()]
-        return self.mlp(torch.cat(features, dim=-1))  # (..., D)
-
-
 class RefinerLayer(nn.Module):
     """One refinement pass over the proposal tokens, anchored on their current poses (module docstring 3)."""
 
@@ -184,7 +166,10 @@ class RefinerLayer(nn.Module):
         super().__init__()
         d, h, p = cfg.d_model, cfg.num_heads, cfg.dropout
         self.cfg = cfg
-        self.pose_embed = PoseEmbedding(cfg)
+        self.pose_embed = PoseEmbedding(  # each pose its own token: xy / coord_scale and the heading
+            cfg.pose_frequencies, d, num_waypoints=None, coord_scale=cfg.coord_scale, clamp=False,
+            heading=True, per_coordinate=False, layer_norm=False,
+        )  # fmt: skip
         self.norm_self, self.self_attention = (
             nn.LayerNorm(d),
             nn.MultiheadAttention(d, h, p, batch_first=True),

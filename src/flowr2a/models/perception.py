@@ -1,4 +1,4 @@
-"""Perception: NAVSIM Transfuser's decoder and heads on a CNN over our BEV raster (method_details §1.3, §4).
+"""Perception: NAVSIM Transfuser's decoder and heads on a CNN over our BEV raster (docs/method.md §2).
 
 The world has no cameras or LiDAR, so a small CNN over `input/bev_input` stands in for Transfuser's two
 ResNet-34 streams and their fusion transformers; everything after the backbone follows Transfuser:
@@ -123,8 +123,8 @@ class SceneFeatures:
     ego_query: Tensor  # (B, D) trajectory query output
     # (B, D + bev_channels, Hf, Wf), (Hf, Wf) = input_shape / stage_strides[0] (the input grid by default),
     # covering the same metric area as bev_input (default x [-16, 48] m, y [-32, 32] m, raster layout): the
-    # BEV tokens upsampled bilinearly, then the upscaled BEV, i.e. §1.3's cross-BEV map before its
-    # Linear+ReLU+LN, which the scorer owns
+    # BEV tokens upsampled bilinearly, then the upscaled BEV, i.e. the cross-BEV map (docs/method.md §2)
+    # before its Linear+ReLU+LN, which the scorer owns
     bev_features: Tensor
     bev_semantic_logits: Tensor  # (B, bev_classes, *bev_shape)
     agent_boxes: Tensor  # (B, A, 5) x, y (tanh onto the agent range), heading (tanh * pi), length, width

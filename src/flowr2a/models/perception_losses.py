@@ -1,4 +1,4 @@
-"""Perception losses: NAVSIM Transfuser's agent, BEV semantic and imitation terms (method_details §4).
+"""Perception losses: NAVSIM Transfuser's agent, BEV semantic and imitation terms (docs/method.md §2).
 
 Agents are matched to ground truth as in Transfuser's `_agent_loss`: per sample, a Hungarian assignment
 of the A queries to the A target slots (valid and padding) on the cost

@@ -22,6 +22,7 @@ import torch
 from torch import Tensor, nn
 
 from flowr2a.config_utils import from_dict
+from flowr2a.models.embeddings import sinusoidal_embedding
 
 KINDS = ("discrete", "continuous", "array")
 SAMPLED = "sampled"  # a target drawn per proposal from U[sampling.s_min, s_max]: the paper's target score
@@ -183,14 +184,6 @@ class RewardEncoderConfig:
             )
 
 
-def sinusoidal_embedding(x: Tensor, dim: int) -> Tensor:
-    """(...) -> (..., dim): cos and sin of x at geometric frequencies 1 .. 1/MAX_PERIOD."""
-    half = dim // 2
-    freqs = torch.exp(-math.log(MAX_PERIOD) * torch.arange(half, device=x.device) / half)  # (half,)
-    args = x.float()[..., None] * freqs  # (..., half)
-    return torch.cat([torch.cos(args), torch.sin(args)], dim=-1)  # (..., dim)
-
-
 class DiscreteEmbedder(nn.Module):
     def __init__(self, spec: RewardSpec, cfg: RewardEncoderConfig):
         super().__init__()
@@ -213,7 +206,11 @@ class ContinuousEmbedder(nn.Module):
         )
 
     def forward(self, value: Tensor) -> Tensor:  # (...) -> (..., E)
-        return self.mlp(sinusoidal_embedding(value * self.spec.scale, self.embed_dim))
+        # Cosines first: the order the rewards were always embedded in (trained checkpoints need it).
+        features = sinusoidal_embedding(
+            value * self.spec.scale, self.embed_dim, max_period=MAX_PERIOD, cos_first=True
+        )
+        return self.mlp(features)
 
 
 class ArrayEmbedder(nn.Module):

@@ -19,12 +19,13 @@ row 0 at x_max (front), column 0 at y_max (left); the pixel convention of `flowr
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import torch
 import torch.nn.functional as F
 from torch import Tensor, nn
+
+from flowr2a.models.embeddings import PoseEmbedding
 
 SUBSCORE_HEADS = ("nc", "dac", "ttc", "ep", "hc")
 MULTIPLICATIVE = ("nc", "dac")  # the paper's M: gates of the final score
@@ -46,7 +47,7 @@ class SelectorConfig:
     coord_clamp: float = 32.0  # m; waypoint coordinates are clamped to +-this before the embedding
     num_frequencies: int = 8  # sine-embedding frequencies per coordinate
     head_hidden_blocks: int = 2  # Linear + ReLU + LN blocks before each head's output layer
-    stage2_heads: bool = False  # add the ttc_time and ego_area heads (stage 2)
+    stage2_heads: bool = True  # add the ttc_time and ego_area heads (stage 2)
     ttc_time_steps: int = 40
 
     def __post_init__(self):
@@ -94,36 +95,6 @@ def sample_bev(bev_features: Tensor, xy: Tensor, config: SelectorConfig) -> Tens
     grid = waypoint_grid(xy, config.x_range, config.y_range).to(bev_features.dtype)  # (B, P, N, 2)
     sampled = F.grid_sample(bev_features, grid, mode="bilinear", padding_mode="zeros", align_corners=False)
     return sampled.permute(0, 2, 3, 1)  # (B, C, P, N) -> (B, P, N, C)
-
-
-class TrajectoryEmbedding(nn.Module):
-    """(B, P, N, 3) poses -> (B, P, D): per-waypoint sine features, flattened, then an MLP."""
-
-    def __init__(self, config: SelectorConfig):
-        super().__init__()
-        self.clamp = config.coord_clamp
-        # Octaves pi * 2^k over coordinates scaled to [-1, 1]: the lowest resolves the whole range, the
-        # highest about coord_clamp / 2^(F-1) metres.
-        self.register_buffer("freqs", math.pi * 2.0 ** torch.arange(config.num_frequencies), persistent=False)
-        per_waypoint = 4 * config.num_frequencies + 2 * config.num_frequencies  # (x, y) sin/cos + heading
-        self.mlp = nn.Sequential(
-            nn.Linear(config.num_waypoints * per_waypoint, config.d_model),
-            nn.ReLU(),
-            nn.LayerNorm(config.d_model),
-            nn.Linear(config.d_model, config.d_model),
-        )
-
-    def forward(self, trajectories: Tensor) -> Tensor:
-        xy = trajectories[..., :2].clamp(-self.clamp, self.clamp) / self.clamp  # (B, P, N, 2) in [-1, 1]
-        phase = xy[..., None] * self.freqs  # (B, P, N, 2, F)
-        # Heading harmonics k * theta (k = 1..F) keep the embedding periodic in theta.
-        heading = trajectories[..., 2:3] * torch.arange(
-            1, len(self.freqs) + 1, device=xy.device
-        )  # (B, P, N, F)
-        features = torch.cat(
-            [phase.sin().flatten(-2), phase.cos().flatten(-2), heading.sin(), heading.cos()], dim=-1
-        )  # (B, P, N, 6F)
-        return self.mlp(features.flatten(-2))  # (B, P, D)
 
 
 class BevWaypointAttention(nn.Module):
@@ -178,7 +149,12 @@ class ModeSelector(nn.Module):
     def __init__(self, config: SelectorConfig):
         super().__init__()
         self.config = config
-        self.embed = TrajectoryEmbedding(config)
+        # A proposal's waypoints, clamped to +-coord_clamp and scaled to [-1, 1], embedded as one token: the
+        # highest octave resolves about coord_clamp / 2^(F-1) metres.
+        self.embed = PoseEmbedding(
+            config.num_frequencies, config.d_model, num_waypoints=config.num_waypoints,
+            coord_scale=config.coord_clamp, clamp=True, heading=True, per_coordinate=False, layer_norm=True,
+        )  # fmt: skip
         self.context_proj = nn.Linear(config.d_context, config.d_model)
         self.agent_proj = nn.Linear(config.d_context, config.d_model)
         self.layers = nn.ModuleList(SelectorLayer(config) for _ in range(config.layers))

@@ -1,4 +1,4 @@
-"""Transfuser, the imitation planner (method_details §4; paper Table 1's single-trajectory baseline).
+"""Transfuser, the imitation planner (docs/method.md §6.1; paper Table 1's single-trajectory baseline).
 
 The shared perception encoder already is NAVSIM's TransfuserModel: BEV tokens + status token, the trajectory
 and agent queries through a transformer decoder, and its heads. Its trajectory head (an MLP, 8 poses,
@@ -17,8 +17,8 @@ from torch import Tensor, nn
 
 from flowr2a.config_utils import from_dict
 from flowr2a.data.features import FeatureConfig
-from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.perception import PerceptionConfig, PerceptionEncoder, SceneFeatures
+from flowr2a.models.sampling_config import SamplingConfig
 
 
 @dataclass(frozen=True)

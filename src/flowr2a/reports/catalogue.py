@@ -2,14 +2,15 @@
 
 from __future__ import annotations
 
+from flowr2a.planners import by_config_option
 from flowr2a.reports.tables import Column, TableSpec
 
 REWARD_CELLS = {"reward_score_only": "Score-only", "reward_sub_rewards": "+Sub-rewards",
                 "reward_per_timestep": "+Per-timestep"}  # fmt: skip
 SIGMA_CELLS = {"sigma_0": "σ=0", "sigma_002": "σ=0.02", "reward_per_timestep": "σ=0.05"}  # noqa: RUF001
-PLANNERS = {"default": "FlowR2A", "transfuser": "Transfuser", "hydra_mdp": "Hydra-MDP",
-            "diffusiondrive": "DiffusionDrive", "ipad": "iPad"}  # fmt: skip
-PROPOSALS = {"default": "N=60", "transfuser": "1", "hydra_mdp": "V", "diffusiondrive": "20", "ipad": "64"}
+# Planners by the `model=` option grids name them by: display names and proposal counts from the registry.
+PLANNERS = {option: entry.display_name for option, entry in by_config_option().items()}
+PROPOSALS = {option: entry.proposals for option, entry in by_config_option().items()}
 
 V1 = tuple(Column(label, f"selected@all/{m}") for label, m in
            (("NC", "nc_v1"), ("DAC", "dac"), ("TTC", "ttc_v1"), ("C", "c"), ("EP", "ep_v1"), ("PDMS", "pdms")))  # fmt: skip

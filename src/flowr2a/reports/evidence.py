@@ -14,7 +14,7 @@ import json
 from collections.abc import Iterable
 from pathlib import Path
 
-from flowr2a.data.store_files import write_atomically
+from flowr2a.file_io import write_atomically
 from flowr2a.reports.results import GridResults, model_parameters, trained_by
 from flowr2a.tracking.run_record import RECORD_NAME, SCENE_METRICS
 

@@ -18,7 +18,8 @@ from hydra import compose, initialize_config_dir
 
 from flowr2a.app.build import build
 from flowr2a.app.tracked_run import run_tracked
-from flowr2a.flow.sampler import num_euler_steps
+from flowr2a.config_renames import refuse_renamed
+from flowr2a.flow.euler_solver import num_euler_steps
 from flowr2a.search.definition import SearchDefinition
 from flowr2a.search.space import SearchSpace
 from flowr2a.search.study import DEFINITION_ERROR
@@ -38,6 +39,7 @@ COSTS = {"cost/denoising_steps": denoising_steps}  # objectives computed from th
 
 
 def compose_trial(overrides: list[str]):
+    refuse_renamed(overrides)  # Hydra's own error would not name the new key
     with initialize_config_dir(str(CONF), version_base=None):
         return compose("config", overrides=overrides)
 

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import secrets
+import sys
 import time
 import warnings
 from pathlib import Path
@@ -23,8 +24,10 @@ from pathlib import Path
 import optuna
 from optuna.storages import RDBStorage, RetryHeartbeatStaleTrialCallback, fail_stale_trials
 from optuna.trial import TrialState
+from sqlalchemy import text
 
-from flowr2a.data.store_files import exclusive
+from flowr2a.config_renames import renamed_override
+from flowr2a.file_io import exclusive
 from flowr2a.search.definition import SearchDefinition
 
 # Heartbeats and trial retries are marked experimental in Optuna; they are the documented way to recover
@@ -84,8 +87,36 @@ def make_pruner(definition: SearchDefinition) -> optuna.pruners.BasePruner:
     return optuna.pruners.NopPruner()
 
 
+def rename_old_params(storage: RDBStorage, study_name: str) -> dict[str, str]:
+    """Spell a stored study's parameters with the config's new key names (`sampler.alpha` ->
+    `pair_draws.alpha`: flowr2a.config_renames), so that a study begun before a rename goes on as the same
+    study: its sampler learns from the earlier trials and their retries replay their values (their runs keep
+    their fingerprints). Optuna has no rename, so this updates its `trial_params` table. Returns
+    {old: new}."""
+    try:
+        study_id = storage.get_study_id_from_name(study_name)
+    except KeyError:  # a new study: nothing stored yet
+        return {}
+    in_study = "trial_id IN (SELECT trial_id FROM trials WHERE study_id = :study)"
+    with storage.engine.begin() as connection:
+        names = connection.execute(
+            text(f"SELECT DISTINCT param_name FROM trial_params WHERE {in_study}"), {"study": study_id}
+        ).scalars()
+        renamed = {name: new[1] for name in names if (new := renamed_override(name)) is not None}
+        for old, new in renamed.items():
+            connection.execute(
+                text(f"UPDATE trial_params SET param_name = :new WHERE param_name = :old AND {in_study}"),
+                {"new": new, "old": old, "study": study_id},
+            )
+    return renamed
+
+
 def load_study(definition: SearchDefinition, storage: RDBStorage, stream: int = 0) -> optuna.Study:
-    """The study (created on first use), its sampler seeded with `stream` (`new_stream` per process)."""
+    """The study (created on first use), its sampler seeded with `stream` (`new_stream` per process); the
+    parameters of a study begun before a config key was renamed are renamed first (`rename_old_params`)."""
+    renamed = rename_old_params(storage, definition.name)
+    if renamed:
+        print(f"study {definition.name}: its trials' parameters renamed {renamed}", file=sys.stderr)
     directions = [o.direction for o in definition.objectives]
     study = optuna.create_study(
         storage=storage, study_name=definition.name, directions=directions, load_if_exists=True,

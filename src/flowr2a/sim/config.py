@@ -1,4 +1,4 @@
-"""Every constant of the NAVSIM PDM simulation and scoring (navsim_scoring.md), as one dataclass.
+"""Every constant of the NAVSIM PDM simulation and scoring (docs/scoring.md), as one dataclass.
 
 The defaults are NAVSIM's; `conf/sim/navsim.yaml` mirrors them so that a user can ablate any of them.
 """

@@ -1,4 +1,4 @@
-"""Agent poses -> 41 reference poses at 0.1 s (navsim_scoring.md §1.2), batched over trajectories."""
+"""Agent poses -> 41 reference poses at 0.1 s (docs/scoring.md §1.2), batched over trajectories."""
 
 from __future__ import annotations
 

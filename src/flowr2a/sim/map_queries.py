@@ -1,4 +1,4 @@
-"""Per-step map flags of the ego (navsim_scoring.md §2.4) from an exact grid index of the scene map."""
+"""Per-step map flags of the ego (docs/scoring.md §2.4) from an exact grid index of the scene map."""
 
 from __future__ import annotations
 

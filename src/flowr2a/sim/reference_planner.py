@@ -1,4 +1,4 @@
-"""A PDM-Closed-style reference planner: its plan normalises ego progress (navsim_scoring.md §5).
+"""A PDM-Closed-style reference planner: its plan normalises ego progress (docs/scoring.md §5).
 
 Three paths (the route centerline and parallel offsets) x five IDM target speeds give 15 proposals. Each
 is simulated and scored by our scorer against a constant-velocity forecast of the t0 objects and the t0
@@ -11,7 +11,10 @@ import dataclasses
 
 import numpy as np
 
-from flowr2a.world.config import ReferencePlannerConfig
+from flowr2a.sim.config import ScorerConfig
+from flowr2a.sim.scorer import score
+from flowr2a.world.config import ReferencePlannerConfig, WorldConfig
+from flowr2a.world.generator import generate_log
 from flowr2a.world.geometry import Path, offset_polyline
 from flowr2a.world.road_map import LANE_LAYERS
 from flowr2a.world.scene import Scene
@@ -28,7 +31,12 @@ def forecast_scene(scene: Scene) -> Scene:
     states[:, :, 1] = start[:, 1] + start[:, 4] * t
     valid = np.repeat(scene.object_valid[:1], steps, axis=0)
     red = np.repeat(scene.red_lights[:1], steps, axis=0)
-    return dataclasses.replace(scene, object_states=states, object_valid=valid, red_lights=red)
+    # Its own proposals are scored against a standing plan as the reference (zero progress: the batch's EP
+    # normaliser is then its best proposal's), which a scene from the world does not yet have.
+    standing = np.zeros((40, 3))
+    return dataclasses.replace(
+        scene, object_states=states, object_valid=valid, red_lights=red, reference_trajectory=standing
+    )
 
 
 def _speed_limit(scene: Scene, cfg: ReferencePlannerConfig) -> float:
@@ -137,11 +145,10 @@ def _red_lights_ahead(s, path_of, stops, lead_gap, lead_speed, cfg: ReferencePla
     return lead_gap, lead_speed
 
 
-def plan_reference(scene: Scene, cfg: ReferencePlannerConfig | None = None) -> np.ndarray:
-    """(40, 3) ego-frame reference plan."""
-    from flowr2a.sim.config import ScorerConfig
-    from flowr2a.sim.scorer import score
-
+def plan_reference(
+    scene: Scene, cfg: ReferencePlannerConfig | None = None, scorer: ScorerConfig | None = None
+) -> np.ndarray:
+    """(40, 3) ego-frame reference plan; its proposals simulated and scored with the job's `scorer`."""
     cfg = cfg or ReferencePlannerConfig()
     limit = _speed_limit(scene, cfg)
     speeds = np.asarray(cfg.speed_fractions) * limit
@@ -150,7 +157,7 @@ def plan_reference(scene: Scene, cfg: ReferencePlannerConfig | None = None) -> n
     heading = np.angle(np.exp(1j * (global_poses[..., 2] - scene.ego_state[2])))
     ego = np.concatenate([scene.to_ego_frame(global_poses[..., :2]), heading[..., None]], axis=-1)
     # PDM-Closed scores its proposals together (one EP normaliser), with no history and no human filter.
-    internal = ScorerConfig(ep_normalisation="batch", human_filter=False)
+    internal = dataclasses.replace(scorer or ScorerConfig(), ep_normalisation="batch", human_filter=False)
     r = score(forecast_scene(scene), ego, internal)
     w_ep, w_ttc, w_lk, w_hc, _ = internal.epdms_weights
     without_history = (
@@ -162,3 +169,14 @@ def plan_reference(scene: Scene, cfg: ReferencePlannerConfig | None = None) -> n
         / (w_ep + w_ttc + w_lk + w_hc)
     )  # HC = 1: PDM-Closed scores without the logged history
     return ego[int(np.argmax(without_history))]
+
+
+def planned_log(
+    world: WorldConfig, seed: int, split: str, log_index: int, scorer: ScorerConfig | None = None
+) -> list[Scene]:
+    """The scenes of one log with their reference plans (what NAVSIM's metric caching adds before scoring),
+    planned by `world.reference_planner` with the job's `scorer` config."""
+    return [
+        dataclasses.replace(scene, reference_trajectory=plan_reference(scene, world.reference_planner, scorer))
+        for scene in generate_log(world, seed, split, log_index)
+    ]

@@ -218,6 +218,11 @@ def score_sets(
         raise ValueError(
             f"previous_states has {len(previous_states)} entries for {len(sets)} sets: one per set (or None)"
         )
+    if scene.reference_trajectory is None:
+        raise ValueError(
+            f"scene {scene.token} has no reference plan (EP's normaliser): score planned scenes "
+            "(flowr2a.sim.reference_planner.planned_log), as labeling does"
+        )
     previous_states = [_checked_previous(p, len(t)) for p, t in zip(previous_states, sets)]
     context = scene_context(scene, config)
     # One batch: the reference plan (EP's normaliser), the human's 8 logged poses (the human filter; NAVSIM

@@ -1,4 +1,4 @@
-"""nuPlan-style LQR tracker, batched over trajectories (navsim_scoring.md §1.4-§1.5).
+"""nuPlan-style LQR tracker, batched over trajectories (docs/scoring.md §1.4-§1.5).
 
 Both profile fits are regularised least squares on a lower-triangular integration operator `L` (the first
 unknown is the initial value, the rest are per-step increments integrated with dt).

@@ -13,33 +13,39 @@ from __future__ import annotations
 
 from omegaconf import DictConfig, OmegaConf
 
-from flowr2a.tracking.fingerprint import fingerprint
+from flowr2a.config_renames import RENAMED
+from flowr2a.fingerprint import fingerprint
+from flowr2a.planners import inference_model_keys
+from flowr2a.world.config import legacy_fingerprint_form
 
 TRAINING = (
-    "world", "sim", "features", "vocab", "data", "sampler", "reward", "model", "stage2_sampling", "trainer",
-    "seed", "sigma", "batch_size", "stages", "losses", "optim",
+    "world", "sim", "features", "vocab", "data", "pair_draws", "reward", "model", "stage2_sampling",
+    "trainer", "seed", "sigma", "batch_size", "stages", "losses", "optim",
 )  # fmt: skip
 INFERENCE = ("sampling", "evaluation")
 BOOKKEEPING = ("num_workers", "threads", "label_workers", "resume", "logger", "tracking", "checkpoint")
-# Nested keys moved out of a training node: (node, key, "inference" | "bookkeeping").
-MOVED = (
-    ("data", "root", "bookkeeping"),
-    ("model", "inference_weights", "inference"),  # Hydra-MDP's aggregation weights
-    ("model", "inference_noise_timestep", "inference"),  # DiffusionDrive's truncated-diffusion start
-    ("model", "inference_timesteps", "inference"),  # and its denoising steps
-)
+# A renamed key enters the knobs (so the fingerprints, and the MLflow params) under its old name: the runs
+# stored before the rename keep their fingerprints, and a record written then (its config spells the old
+# name) reads as one written now. new name -> old name.
+FINGERPRINT_NAMES = {new: old for old, new in RENAMED.items()}
+# Nested keys moved out of a training node: (node, key, "inference" | "bookkeeping"); a planner's
+# inference-only `model.*` keys are its registry entry's (`flowr2a.planners`).
+MOVED = (("data", "root", "bookkeeping"), *(("model", key, "inference") for key in inference_model_keys()))
 
 
 def split_knobs(cfg: DictConfig) -> tuple[dict, dict]:
     """(training knobs, inference knobs) of a resolved config, as plain dicts."""
     plain = OmegaConf.to_container(cfg, resolve=True)
+    plain = {RENAMED.get(k, k): v for k, v in plain.items()}  # an old record's config: its keys spelled anew
     unknown = sorted(set(plain) - set(TRAINING) - set(INFERENCE) - set(BOOKKEEPING))
     if unknown:
         raise ValueError(
             f"config keys {unknown} are not classified as training, inference or bookkeeping knobs; add them "
             "to flowr2a.tracking.knobs"
         )
-    training = {k: plain[k] for k in TRAINING if k in plain}
+    training = {FINGERPRINT_NAMES.get(k, k): plain[k] for k in TRAINING if k in plain}
+    if "world" in training:  # world nodes newer than the stored runs enter only when off their default
+        training["world"] = legacy_fingerprint_form(training["world"])
     inference = {k: plain[k] for k in INFERENCE if k in plain}
     for node, key, kind in MOVED:
         value = training.get(node, {}).pop(key, None) if isinstance(training.get(node), dict) else None

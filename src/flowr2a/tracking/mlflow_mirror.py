@@ -39,8 +39,8 @@ from mlflow.utils.validation import MAX_METRICS_PER_BATCH, MAX_PARAM_VAL_LENGTH,
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
-from flowr2a.data.store_files import exclusive
 from flowr2a.evaluation.evaluate import results_table
+from flowr2a.file_io import exclusive
 from flowr2a.tracking.knobs import split_knobs
 from flowr2a.tracking.run_record import RECORD_NAME, SCENE_METRICS, is_dead
 from flowr2a.tracking.run_store import MLFLOW_DIR

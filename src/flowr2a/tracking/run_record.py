@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 from omegaconf import DictConfig, OmegaConf
 
-from flowr2a.data.store_files import write_atomically
+from flowr2a.file_io import write_atomically
 from flowr2a.tracking.environment import git_state, library_versions
 
 RECORD_NAME = "run.json"

@@ -1,25 +1,26 @@
 """The LightningModules of the baseline planners (Transfuser, Hydra-MDP, DiffusionDrive, iPad): each wires its plain
-torch model (`flowr2a.models.<name>`) to Lightning with the same perception losses (`losses.perception`),
-the same AdamW + warm-up-cosine schedule (`optim`) and the same data module as FlowR2A.
+torch model (`flowr2a.models.<name>`) to the planners' base (`PlannerModule`: steps, logging, AdamW +
+warm-up-cosine from `optim`, the data module's data) with the same perception losses as FlowR2A
+(`losses.perception`) and its own planner losses.
 
 A baseline has one training stage: it trains for `epochs` (= stages.stage1_epochs) and `total_epochs` is
 what the Trainer's max_epochs must be; FlowR2A's stage 2 does not apply. What a model needs from the data
-(the vocabulary, the train split's human trajectories, the labels of the whole vocabulary) it takes from
-`trainer.datamodule` (a DenseRewardDataModule) in `setup`, which Lightning calls after the data module's
-own setup and before any loader is built; iPad keeps the data module to label its proposals online.
+(the vocabulary, the train split's human trajectories, the labels of the whole vocabulary) it takes in
+`attach_data`; iPad labels its proposals online through the base's `OnlineLabeler`.
 """
 
 from __future__ import annotations
 
-import lightning as L
 import torch
+from omegaconf import DictConfig
 
-from flowr2a.config_utils import from_dict
+from flowr2a.config_utils import from_dict, plain
 from flowr2a.data.features import FeatureConfig
-from flowr2a.models.diffusiondrive import DiffusionDrive, DiffusionDriveConfig, kmeans_anchors
+from flowr2a.data.kmeans import kmeans_anchors
+from flowr2a.data.label_schema import TERNARY
+from flowr2a.models.diffusiondrive import DiffusionDrive, DiffusionDriveConfig
 from flowr2a.models.hydra_mdp import (
     IMITATION,
-    TERNARY,
     HydraMDP,
     HydraMDPConfig,
     check_inference_weights,
@@ -28,13 +29,12 @@ from flowr2a.models.hydra_mdp import (
 from flowr2a.models.ipad import IPad, IPadConfig
 from flowr2a.models.perception_losses import PerceptionLossWeights, perception_losses
 from flowr2a.models.transfuser import Transfuser, TransfuserConfig
-from flowr2a.training.flowr2a_module import OptimConfig, warmup_cosine
-from flowr2a.training.online_labels import label_online
+from flowr2a.training.planner_module import OptimConfig, PlannerModule
 
 
-class BaselineModule(L.LightningModule):
+class BaselineModule(PlannerModule):
     """Built from plain dicts (the resolved config), which Lightning saves inside every checkpoint.
-    Subclasses build `self.model` and implement `planner_losses(features, batch)`."""
+    Subclasses build `self.model` and implement `planner_losses(features, batch, split)`."""
 
     def __init__(
         self, model: dict, features: dict, vocab: dict, perception_losses: dict, optim: dict, epochs: int
@@ -48,25 +48,31 @@ class BaselineModule(L.LightningModule):
         self.optim = from_dict(OptimConfig, optim, "optim")
         self.epochs = epochs
 
+    @classmethod
+    def from_config(cls, cfg: DictConfig) -> BaselineModule:
+        """From its model node, the shared perception-loss weights and optimiser, and stage 1's epochs."""
+        model = plain(cfg, "model")
+        model.pop("kind", None)
+        return cls(
+            model=model,
+            features=plain(cfg, "features"),
+            vocab=plain(cfg, "vocab"),
+            perception_losses=plain(cfg, "losses")["perception"],
+            optim=plain(cfg, "optim"),
+            epochs=int(cfg.stages.stage1_epochs),
+        )
+
     @property
     def total_epochs(self) -> int:
         """The Trainer's max_epochs: one stage only."""
         return self.epochs
 
-    def apply_inference_knobs(self, model: dict) -> None:
-        """Take the inference-time knobs of a `model` config node (e.g. a command line's) into a trained model."""
-
     def setup(self, stage: str) -> None:
-        data = getattr(self.trainer, "datamodule", None)
-        if data is not None:
-            self.attach_data(data, fit=stage == "fit")
-        elif stage == "fit":
+        if stage == "fit" and getattr(self.trainer, "datamodule", None) is None:
             raise RuntimeError(
                 f"{type(self).__name__} reads its data from trainer.datamodule: fit with datamodule="
             )
-
-    def attach_data(self, data, fit: bool) -> None:
-        """Take what the model needs from the DenseRewardDataModule `data` (set up); `fit`: before training."""
+        super().setup(stage)
 
     # ----------------------------------------------------------------------------------- losses
     def planner_losses(self, features, batch: dict[str, torch.Tensor], split: str) -> dict[str, torch.Tensor]:
@@ -83,30 +89,6 @@ class BaselineModule(L.LightningModule):
         out.update({f"planner/{k}": v for k, v in planner.items()})
         out["total"] = out["perception/total"] + planner["total"]
         return out
-
-    def training_step(self, batch, batch_index):
-        losses = self.losses(batch, "train")
-        self._log(losses, "train", len(batch["scene_index"]))
-        return losses["total"]
-
-    def validation_step(self, batch, batch_index):
-        self._log(self.losses(batch, "val"), "val", len(batch["scene_index"]))
-
-    def _log(self, losses: dict[str, torch.Tensor], split: str, batch_size: int) -> None:
-        self.log_dict({f"{split}/{k}": v for k, v in losses.items()}, batch_size=batch_size)
-        self.log(f"{split}_loss", losses["total"], prog_bar=True, batch_size=batch_size)
-
-    # ------------------------------------------------------------------------------ optimisation
-    def configure_optimizers(self):
-        optimiser = torch.optim.AdamW(
-            self.parameters(), lr=self.optim.lr, weight_decay=self.optim.weight_decay
-        )
-        total = max(1, int(self.trainer.estimated_stepping_batches))  # max_epochs = total_epochs
-        floor = self.optim.min_lr / self.optim.lr
-        scheduler = torch.optim.lr_scheduler.LambdaLR(
-            optimiser, lambda step: warmup_cosine(step, total, self.optim.warmup_fraction, floor)
-        )
-        return {"optimizer": optimiser, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}
 
 
 class TransfuserModule(BaselineModule):
@@ -134,6 +116,7 @@ class HydraMDPModule(BaselineModule):
         self.model = HydraMDP(HydraMDPConfig.from_dict(model, self.features_cfg, int(vocab["size"])))
 
     def attach_data(self, data, fit: bool) -> None:
+        super().attach_data(data, fit)
         if fit:  # a resumed fit gets the checkpoint's (equal) vocabulary right after this
             self.model.set_vocabulary(torch.from_numpy(data.vocabulary_poses()).to(self.device))
         data.serve_vocab_labels(tuple(self.model.cfg.score_heads))  # the losses read every entry's labels
@@ -179,6 +162,7 @@ class DiffusionDriveModule(BaselineModule):
         self.model = DiffusionDrive(DiffusionDriveConfig.from_dict(model, self.features_cfg))
 
     def attach_data(self, data, fit: bool) -> None:
+        super().attach_data(data, fit)
         if fit and not bool(self.model.anchors_set):  # a resumed fit gets the checkpoint's anchors after this
             cfg = self.model.cfg
             humans = data.human_trajectories("train")  # (N, 8, 3)
@@ -204,19 +188,13 @@ class IPadModule(BaselineModule):
     ):
         super().__init__(model, features, vocab, perception_losses, optim, epochs)
         self.model = IPad(IPadConfig.from_dict(model, self.features_cfg))
-        self.online_data = None  # the DenseRewardDataModule: scenes, scorer and pool of the online labels
-
-    def attach_data(self, data, fit: bool) -> None:
-        self.online_data = data
 
     def planner_losses(self, features, batch, split):
-        if self.online_data is None:
-            raise RuntimeError("IPadModule labels its proposals online: attach_data(datamodule) first")
+        labeler = self.online_labeler()
         poses, tokens = self.model.refine(features)  # (B, K, P, 3) per decode, (B, K*P, D)
         n = self.model.cfg.labeled_scenes(len(tokens))  # the first n scenes of the shuffled batch
-        scenes = self.online_data.scenes(split, batch["scene_index"][:n])
-        labels = label_online(
-            scenes, poses[-1][:n], self.online_data.scorer, self.online_data.scene_pool, self.model.cfg.labels
+        labels = labeler.label(
+            split, batch["scene_index"][:n], poses[-1][:n], self.model.cfg.labels
         )  # (n, K) each, ego_area (n, K, P, 2)
         logits = self.model.score(tokens[:n])
         return self.model.losses(poses, logits, labels, batch["target/human_poses"].float())

@@ -18,7 +18,7 @@ import lightning as L
 import numpy as np
 from torch.utils.data import RandomSampler
 
-from flowr2a.data.config import SPLITS, SamplerConfig
+from flowr2a.data.config import SPLITS, PairDrawsConfig
 from flowr2a.data.dataset import DenseRewardDataset, TensorBatchLoader, check_vocab_metrics
 from flowr2a.data.labeling import LabelJob
 from flowr2a.data.pipeline import ensure_labeled, open_store_split
@@ -34,7 +34,7 @@ class DenseRewardDataModule(L.LightningDataModule):
         self,
         job: LabelJob,
         vocab: VocabConfig,
-        sampler: SamplerConfig,
+        pair_draws: PairDrawsConfig,
         batch_size: int,
         num_workers: int = 0,
         label_workers: int = 1,
@@ -46,10 +46,10 @@ class DenseRewardDataModule(L.LightningDataModule):
                 f"batch_size={batch_size} (>= 1), num_workers={num_workers} (>= 0), "
                 f"label_workers={label_workers} (>= 1)"
             )
-        self.job, self.vocab_cfg, self.sampler = job, vocab, sampler
+        self.job, self.vocab_cfg, self.pair_draws = job, vocab, pair_draws
         self.stages = stages or StagesConfig()
-        self.stage2_sampler = dataclasses.replace(
-            sampler, decoder_draws=0, selector_draws=self.stages.stage2_vocab_draws
+        self.stage2_pair_draws = dataclasses.replace(
+            pair_draws, decoder_draws=0, selector_draws=self.stages.stage2_vocab_draws
         )
         self.batch_size, self.num_workers, self.label_workers = batch_size, num_workers, label_workers
         self.datasets: dict[str, DenseRewardDataset] = {}
@@ -91,12 +91,16 @@ class DenseRewardDataModule(L.LightningDataModule):
         for split in SPLITS:
             if split not in self.datasets:
                 store, self.vocab = open_store_split(self.job, self.vocab_cfg, split)
-                self.datasets[split] = DenseRewardDataset(store, self.vocab, self.sampler, self.vocab_metrics)
+                self.datasets[split] = DenseRewardDataset(
+                    store, self.vocab, self.pair_draws, self.vocab_metrics
+                )
 
     def _loader(self, split: str, shuffle: bool) -> TensorBatchLoader:
         dataset, order = self.datasets[split], None
         if self.trainer is not None and self.stages.stage_of(self.trainer.current_epoch) == 2:
-            dataset = DenseRewardDataset(dataset.split, self.vocab, self.stage2_sampler, self.vocab_metrics)
+            dataset = DenseRewardDataset(
+                dataset.split, self.vocab, self.stage2_pair_draws, self.vocab_metrics
+            )
             # Online labeling is stage 2's cost: an epoch labels a share of the scenes (training: a new
             # random share each epoch; validation: the same first scenes every epoch).
             count = max(1, round(self.stages.stage2_scene_fraction * len(dataset)))

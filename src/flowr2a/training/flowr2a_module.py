@@ -1,30 +1,30 @@
-"""The LightningModule of FlowR2A: both training stages, optimiser and schedule, logging. The model itself is
-plain torch (`flowr2a.models.flowr2a`); this module only wires it to Lightning, as NAVSIM's agent contract does.
+"""The LightningModule of FlowR2A: what differs from every planner's base (`PlannerModule`): both training
+stages, their LR schedules and log prefixes, and the validation's condition-use curve. The model itself is
+plain torch (`flowr2a.models.flowr2a`).
 
 Stage 1 trains everything jointly: 40 x flow loss + the perception auxiliaries (agent class 10, box 1, BEV 14,
 imitation 10) + 10 x the selector loss on its own vocabulary draw (paper, "Stage 1"; weights in conf/).
 Stage 2 freezes all but the selector and trains it with the stage-2 heads (`ttc_time`, `ego_area`) on the
 decoder's proposals, made with the inference sampling config and labeled online by our simulator, mixed with
 the batch's vocabulary draw (`flowr2a.training.stages`). Online labels need the scenes and the scorer, which
-the DenseRewardDataModule serves (`scenes`, `scorer`, `scene_pool`).
+reach it from the data module as they reach every planner (`PlannerModule.attach_data`).
 """
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
-import lightning as L
 import torch
+from omegaconf import DictConfig
 
-from flowr2a.config_utils import from_dict
+from flowr2a.config_utils import from_dict, plain
 from flowr2a.data.features import FeatureConfig
-from flowr2a.flow.sampler import SamplingConfig
 from flowr2a.models.flowr2a import FlowR2A, FlowR2AConfig
 from flowr2a.models.perception_losses import PerceptionLossWeights, perception_losses
 from flowr2a.models.reward_encoder import RewardVariant
+from flowr2a.models.sampling_config import SamplingConfig
 from flowr2a.models.selector_losses import selector_losses
-from flowr2a.training.online_labels import label_online
+from flowr2a.training.planner_module import OptimConfig, PlannerModule, warmup_cosine
 from flowr2a.training.stages import StagesConfig
 
 
@@ -40,30 +40,7 @@ class LossConfig:
             raise ValueError(f"losses.selector_ttc_bound={self.selector_ttc_bound} must be > 0 (seconds)")
 
 
-@dataclass(frozen=True)
-class OptimConfig:
-    lr: float = 3e-4
-    weight_decay: float = 1e-4
-    warmup_fraction: float = 0.03  # of each stage's steps, at least one step
-    min_lr: float = 1e-6
-
-    def __post_init__(self):
-        if self.lr <= 0 or not 0 <= self.warmup_fraction < 1 or self.min_lr < 0:
-            raise ValueError(
-                f"optim: lr={self.lr} > 0, warmup_fraction={self.warmup_fraction} in [0, 1), min_lr >= 0"
-            )
-
-
-def warmup_cosine(step: int, total: int, warmup_fraction: float, floor: float) -> float:
-    """LR factor of a linear warm-up, then a cosine decay from 1 to `floor`, over `total` steps."""
-    warmup = max(1, int(warmup_fraction * total))
-    if step < warmup:
-        return (step + 1) / warmup
-    progress = min(1.0, (step - warmup) / max(1, total - warmup))
-    return floor + (1 - floor) * 0.5 * (1 + math.cos(math.pi * progress))
-
-
-class FlowR2AModule(L.LightningModule):
+class FlowR2AModule(PlannerModule):
     """Built from plain dicts (the resolved config), which Lightning saves inside every checkpoint."""
 
     def __init__(
@@ -85,7 +62,7 @@ class FlowR2AModule(L.LightningModule):
         self.variant = RewardVariant.from_dict(reward)
         self.model = FlowR2A(FlowR2AConfig.from_dict(model, FeatureConfig.from_dict(features)), self.variant)
         self.sigma = sigma
-        self.losses = from_dict(LossConfig, losses, "losses")
+        self.loss_weights = from_dict(LossConfig, losses, "losses")
         self.optim = from_dict(OptimConfig, optim, "optim")
         self.stages = from_dict(StagesConfig, stages, "stages")
         self.stage2_sampling = from_dict(SamplingConfig, sampling, "sampling")  # proposals of stage 2
@@ -95,6 +72,18 @@ class FlowR2AModule(L.LightningModule):
                 f"stages.stage2_epochs={self.stages.stage2_epochs} needs model.selector.stage2_heads=true "
                 "(stage 2 trains the ttc_time and ego_area heads)"
             )
+
+    @classmethod
+    def from_config(cls, cfg: DictConfig) -> FlowR2AModule:
+        model = plain(cfg, "model")
+        model.pop("kind", None)
+        return cls(
+            model=model,
+            **{key: plain(cfg, key) for key in ("reward", "features", "vocab", "losses", "optim")},
+            sigma=float(cfg.sigma),
+            stages=plain(cfg, "stages"),
+            sampling=plain(cfg, "stage2_sampling"),
+        )
 
     @property
     def stage(self) -> int:
@@ -111,15 +100,15 @@ class FlowR2AModule(L.LightningModule):
         features = self.model.encode_scene(batch) if features is None else features
         out = {
             f"perception/{k}": v
-            for k, v in perception_losses(features, batch, self.losses.perception).items()
+            for k, v in perception_losses(features, batch, self.loss_weights.perception).items()
         }
         out["decoder/flow"] = self.model.decoder_loss(features, batch, self.sigma if self.training else 0.0)
         predictions = self.model.score_trajectories(features, batch["selector/trajectory"])
         out.update({f"selector/{k}": v for k, v in self._selector_losses(predictions, batch, False).items()})
         out["total"] = (
             out["perception/total"]
-            + self.losses.decoder * out["decoder/flow"]
-            + self.losses.selector * out["selector/total"]
+            + self.loss_weights.decoder * out["decoder/flow"]
+            + self.loss_weights.selector * out["selector/total"]
         )
         return out
 
@@ -128,9 +117,7 @@ class FlowR2AModule(L.LightningModule):
             features = self.model.encode_scene(batch)
             proposals = self.model.sample_proposals(features, self.stage2_sampling)  # (B, N, 8, 3)
         trajectories = torch.cat([proposals, batch["selector/trajectory"]], dim=1)  # (B, N + V2, 8, 3)
-        data = self.trainer.datamodule
-        scenes = data.scenes(split, batch["scene_index"])
-        labels = label_online(scenes, trajectories, data.scorer, data.scene_pool)
+        labels = self.online_labeler().label(split, batch["scene_index"], trajectories)
         predictions = self.model.score_trajectories(features, trajectories)
         out = {f"selector/{k}": v for k, v in self._selector_losses(predictions, labels, True).items()}
         out["total"] = out["selector/total"]
@@ -141,17 +128,12 @@ class FlowR2AModule(L.LightningModule):
             predictions,
             labels,
             stage2,
-            ttc_bound=self.losses.selector_ttc_bound,
+            ttc_bound=self.loss_weights.selector_ttc_bound,
             ttc_time_cap=self.model.cfg.ttc_time_cap,
         )
 
-    def _losses(self, batch, split: str) -> dict[str, torch.Tensor]:
+    def losses(self, batch, split: str = "train") -> dict[str, torch.Tensor]:
         return self.stage1_losses(batch) if self.stage == 1 else self.stage2_losses(batch, split)
-
-    def training_step(self, batch, batch_index):
-        losses = self._losses(batch, "train")
-        self._log(losses, "train", len(batch["scene_index"]))
-        return losses["total"]
 
     def validation_step(self, batch, batch_index):
         if self.stage == 2:
@@ -162,12 +144,10 @@ class FlowR2AModule(L.LightningModule):
             generator = torch.Generator().manual_seed(batch_index)  # the same path points every epoch
             use = self.model.condition_use(features, batch, generator)
             losses |= {f"decoder/{k}": v for k, v in use.items()}
-        self._log(losses, "val", len(batch["scene_index"]))
+        self.log_losses(losses, "val", len(batch["scene_index"]))
 
-    def _log(self, losses: dict[str, torch.Tensor], split: str, batch_size: int) -> None:
-        prefix = f"{split}/" if self.stage == 1 else f"{split}/stage2/"
-        self.log_dict({prefix + k: v for k, v in losses.items()}, batch_size=batch_size)
-        self.log(f"{split}_loss", losses["total"], prog_bar=True, batch_size=batch_size)
+    def log_prefix(self, split: str) -> str:
+        return f"{split}/" if self.stage == 1 else f"{split}/stage2/"
 
     # ----------------------------------------------------------------------------------- stage 2
     def on_train_epoch_start(self) -> None:
@@ -186,23 +166,21 @@ class FlowR2AModule(L.LightningModule):
         return self
 
     # ------------------------------------------------------------------------------ optimisation
-    def configure_optimizers(self):
-        optimiser = torch.optim.AdamW(
-            self.parameters(), lr=self.optim.lr, weight_decay=self.optim.weight_decay
+    def lr_factor(self, estimated_steps: int):
+        """Each stage its own warm-up and cosine decay. Lightning estimates every epoch at stage 1's length;
+        a stage-2 epoch covers a share of the scenes."""
+        stage1_steps = round(estimated_steps * self.stages.stage1_epochs / self.stages.total_epochs)
+        total = stage1_steps + max(
+            1, round((estimated_steps - stage1_steps) * self.stages.stage2_scene_fraction)
         )
-        # Lightning estimates all epochs at stage 1's length; a stage-2 epoch covers a share of the scenes.
-        estimate = max(1, int(self.trainer.estimated_stepping_batches))
-        stage1_steps = round(estimate * self.stages.stage1_epochs / self.stages.total_epochs)
-        total = stage1_steps + max(1, round((estimate - stage1_steps) * self.stages.stage2_scene_fraction))
         floor = self.optim.min_lr / self.optim.lr
         stage2_scale = self.stages.stage2_lr / self.optim.lr
 
-        def factor(step: int) -> float:  # each stage its own warm-up and cosine decay
+        def factor(step: int) -> float:
             if step < stage1_steps:
                 return warmup_cosine(step, stage1_steps, self.optim.warmup_fraction, floor)
             return stage2_scale * warmup_cosine(
                 step - stage1_steps, total - stage1_steps, self.optim.warmup_fraction, floor
             )
 
-        scheduler = torch.optim.lr_scheduler.LambdaLR(optimiser, factor)
-        return {"optimizer": optimiser, "lr_scheduler": {"scheduler": scheduler, "interval": "step"}}
+        return factor

@@ -10,6 +10,8 @@ would not be comparable with the proposals'.
 
 from __future__ import annotations
 
+from collections.abc import Callable
+from dataclasses import dataclass
 from itertools import repeat
 
 import numpy as np
@@ -50,3 +52,24 @@ def label_online(
         .to(trajectories.device)
         for name in names
     }
+
+
+@dataclass(frozen=True)
+class OnlineLabeler:
+    """What labeling a batch online needs from the data, handed to every planner module the same way
+    (`PlannerModule.attach_data`): the split's scenes by index, the evaluation's scorer and the scoring pool."""
+
+    scenes: Callable[[str, Tensor], list[Scene]]  # (split, scene_index (B,)) -> the batch's scenes
+    scorer: ScorerConfig
+    pool: ScenePool | None = None
+
+    @classmethod
+    def of(cls, data) -> OnlineLabeler:
+        """From a set-up DenseRewardDataModule."""
+        return cls(data.scenes, data.scorer, data.scene_pool)
+
+    def label(
+        self, split: str, scene_index: Tensor, trajectories: Tensor, names: tuple[str, ...] = STAGE2_LABELS
+    ) -> dict[str, Tensor]:
+        """Labels (B, P, ...) of `trajectories` (B, P, 8, 3) of the scenes `scene_index` (B,) of `split`."""
+        return label_online(self.scenes(split, scene_index), trajectories, self.scorer, self.pool, names)

@@ -13,11 +13,11 @@ from dataclasses import dataclass
 
 @dataclass(frozen=True)
 class StagesConfig:
-    stage1_epochs: int = 10
+    stage1_epochs: int = 8
     stage2_epochs: int = 1  # 0: no stage 2 (the selector keeps its stage-1 training on vocabulary draws)
     stage2_vocab_draws: int = 32  # vocabulary trajectories per scene beside the proposals
     stage2_lr: float = 3e-4  # peak LR of stage 2's own warm-up + cosine schedule
-    stage2_scene_fraction: float = 1.0  # share of the scenes a stage-2 epoch labels online (its cost)
+    stage2_scene_fraction: float = 0.4  # share of the scenes a stage-2 epoch labels online (its cost)
 
     def __post_init__(self):
         if self.stage1_epochs < 1 or self.stage2_epochs < 0:

@@ -6,20 +6,11 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from flowr2a.world.config import TrafficConfig
+from flowr2a.world.config import BoxSize, RoadUserConfig, TrafficConfig
 from flowr2a.world.geometry import Path
 from flowr2a.world.map_builder import MapLayout
 from flowr2a.world.road_map import MapLayer
 from flowr2a.world.scene import ObjectType
-
-SIZES = {  # length, width, height ranges
-    ObjectType.VEHICLE: ((4.2, 5.2), (1.8, 2.1), (1.5, 1.9)),
-    ObjectType.BICYCLE: ((1.7, 1.9), (0.6, 0.8), (1.5, 1.8)),
-    ObjectType.PEDESTRIAN: ((0.5, 0.8), (0.5, 0.8), (1.6, 1.9)),
-    ObjectType.TRAFFIC_CONE: ((0.35, 0.45), (0.35, 0.45), (0.6, 0.8)),
-    ObjectType.BARRIER: ((1.8, 3.0), (0.4, 0.6), (0.8, 1.1)),
-    ObjectType.GENERIC_OBJECT: ((0.5, 1.2), (0.5, 1.0), (0.3, 0.8)),
-}
 
 
 @dataclass
@@ -93,8 +84,21 @@ def random_lane_chain(layout: MapLayout, start_lane: str, rng: np.random.Generat
     return chain
 
 
-def sample_size(kind: ObjectType, rng: np.random.Generator) -> np.ndarray:
-    return np.array([rng.uniform(*r) for r in SIZES[kind]])
+def box_size(kind: ObjectType, users: RoadUserConfig) -> BoxSize:
+    return {
+        ObjectType.VEHICLE: users.vehicle_size,
+        ObjectType.BICYCLE: users.bicycle_size,
+        ObjectType.PEDESTRIAN: users.pedestrian_size,
+        ObjectType.TRAFFIC_CONE: users.cone_size,
+        ObjectType.BARRIER: users.barrier_size,
+        ObjectType.GENERIC_OBJECT: users.generic_object_size,
+    }[kind]
+
+
+def sample_size(kind: ObjectType, users: RoadUserConfig, rng: np.random.Generator) -> np.ndarray:
+    """(3,) length, width, height, each uniform in its range."""
+    size = box_size(kind, users)
+    return np.array([rng.uniform(*size.length), rng.uniform(*size.width), rng.uniform(*size.height)])
 
 
 def sample_driver(cfg: TrafficConfig, limit: float, rng: np.random.Generator) -> Driver:

@@ -1,10 +1,12 @@
-"""World configuration: map shapes, traffic, lights, the expert driver and how logs are cut into scenes.
+"""World configuration: map shapes, traffic, lights, the expert driver, where road users start and how big
+they are, and how logs are cut into scenes.
 
 `conf/world/*.yaml` holds the same fields; `WorldConfig.from_dict` builds one from a Hydra node.
 """
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 from flowr2a.config_utils import from_dict
@@ -104,7 +106,7 @@ class LogConfig:
 
 @dataclass(frozen=True)
 class ReferencePlannerConfig:
-    """PDM-Closed-style planner whose plan normalises EP (navsim_scoring.md §5); stored in every scene."""
+    """PDM-Closed-style planner whose plan normalises EP (docs/scoring.md §5); stored in every scene."""
 
     lateral_offsets: tuple[float, ...] = (0.0, -1.0, 1.0)
     speed_fractions: tuple[float, ...] = (0.2, 0.4, 0.6, 0.8, 1.0)
@@ -122,11 +124,116 @@ class ReferencePlannerConfig:
 
 
 @dataclass(frozen=True)
+class BoxSize:
+    """Uniform ranges (m) of one kind of road user's box."""
+
+    length: tuple[float, float]
+    width: tuple[float, float]
+    height: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class RoadUserConfig:
+    """Where each road user of a log starts, how big it is and how fast it goes: the draws of
+    `flowr2a.world.traffic` beside the rates in `traffic` and the expert's tastes in `expert`. A range
+    (low, high) is drawn uniformly; distances along a lane are arclengths, times are log times (t0 of the
+    first frame is `log.first_frame_time`, the simulation starts WARMUP = 3 s before 0)."""
+
+    # ---- the ego (the expert)
+    ego_junction_approach: tuple[float, float] = (15.0, 95.0)  # m before its first stop line / lane end
+    ego_road_start: tuple[float, float] = (60.0, 110.0)  # m along its lane on a road without a junction
+    ego_min_start: float = 5.0  # m from the start of its first lane, at least
+    ego_speed_fraction: tuple[float, float] = (0.4, 1.0)  # of its desired speed, at the start
+    ego_min_gap: float = 2.5  # m, the IDM standstill gap
+    ego_max_decel: float = 8.0  # m/s^2, the IDM's hardest braking
+    ego_wander_length: float = 60.0  # m of travel per cycle of its in-lane wander
+    tailgate_headway: float = 0.5  # s, instead of expert.headway when it tailgates
+    tailgate_min_gap: float = 1.5  # m, instead of ego_min_gap when it tailgates
+    speeding_lateral_accel_factor: float = 1.5  # on expert.max_lateral_accel when it speeds
+    # ---- vehicles: the ego's lead, then the traffic on every lane
+    spawn_lane_end_margin: float = 5.0  # m before a lane's end where no vehicle or obstacle is placed
+    lead_gap: tuple[float, float] = (10.0, 45.0)  # m ahead of the ego
+    lead_brake_time: tuple[float, float] = (2.0, 9.0)  # s: when a braking lead brakes
+    lead_brake_speed_fraction: tuple[float, float] = (0.0, 0.4)  # of its desired speed, what it brakes to
+    vehicle_spacing: float = 14.0  # m between vehicles placed on one lane
+    vehicle_speed_fraction: tuple[float, float] = (0.5, 1.0)  # of their desired speed, at the start
+    vehicle_size: BoxSize = field(default_factory=lambda: BoxSize((4.2, 5.2), (1.8, 2.1), (1.5, 1.9)))
+    # ---- parked vehicles, on the rightmost lane of a road
+    parked_lane_margin: float = 10.0  # m from either end of the lane
+    parked_spacing: float = 10.0  # m from any other user placed on the lane
+    parked_kerb_overhang: tuple[float, float] = (0.2, 0.6)  # m of the box beyond the lane's right edge
+    # ---- a static obstacle: cones in a row, a barrier across the lane, or debris
+    static_on_ego_lane_probability: float = 0.5  # on the ego's lane ahead of it, else on any lane
+    static_distance: tuple[float, float] = (20.0, 70.0)  # m ahead of the ego (or from the lane's start)
+    static_spacing: float = 8.0  # m from any other user placed on the lane
+    static_lateral_offset: tuple[float, float] = (-0.8, 0.8)  # m from the lane centre (left +)
+    cone_count: int = 4
+    cone_spacing: float = 1.5  # m along the lane between cones
+    cone_step_aside: float = 0.4  # m each further cone steps back towards (and across) the lane centre
+    cone_size: BoxSize = field(default_factory=lambda: BoxSize((0.35, 0.45), (0.35, 0.45), (0.6, 0.8)))
+    barrier_size: BoxSize = field(default_factory=lambda: BoxSize((1.8, 3.0), (0.4, 0.6), (0.8, 1.1)))
+    generic_object_size: BoxSize = field(default_factory=lambda: BoxSize((0.5, 1.2), (0.5, 1.0), (0.3, 0.8)))
+    # ---- pedestrians on the crossings, and the jaywalker stepping out in front of the ego
+    pedestrian_position_std: float = 0.7  # m, per axis, of the walking line's offset from the crossing's
+    pedestrian_walk_speed: tuple[float, float] = (1.0, 1.6)  # m/s
+    pedestrian_start_time: tuple[float, float] = (-4.0, 10.0)  # s they set off (<= -3: from the start)
+    jaywalker_distance: tuple[float, float] = (25.0, 60.0)  # m ahead of the ego along its path
+    jaywalker_half_crossing: float = 7.0  # m either side of the ego's path where the line starts and ends
+    jaywalker_walk_speed: tuple[float, float] = (1.2, 2.0)  # m/s
+    jaywalker_start_time: tuple[float, float] = (1.0, 7.0)  # s: when they step out
+    pedestrian_size: BoxSize = field(default_factory=lambda: BoxSize((0.5, 0.8), (0.5, 0.8), (1.6, 1.9)))
+    # ---- a bicycle, on the rightmost lane of a road
+    bicycle_lane_end_margin: float = 20.0  # m before the lane's end where it is not placed
+    bicycle_spacing: float = 12.0  # m from any other user placed on the lane
+    bicycle_speed_limit: tuple[float, float] = (3.0, 6.0)  # m/s (times traffic.vehicle_speed_factor)
+    bicycle_edge_offset: float = 0.7  # m from the lane's right edge to its path
+    bicycle_size: BoxSize = field(default_factory=lambda: BoxSize((1.7, 1.9), (0.6, 0.8), (1.5, 1.8)))
+
+    def __post_init__(self):
+        if not 0.0 <= self.static_on_ego_lane_probability <= 1.0:
+            raise ValueError(
+                f"world.road_users.static_on_ego_lane_probability={self.static_on_ego_lane_probability} "
+                "must be in [0, 1]"
+            )
+        if self.cone_count < 1 or self.ego_wander_length <= 0:
+            raise ValueError(
+                f"world.road_users.cone_count={self.cone_count} must be >= 1 and "
+                f"world.road_users.ego_wander_length={self.ego_wander_length} > 0 (m)"
+            )
+        for f in dataclasses.fields(self):  # every other number is a distance, speed, time or share: >= 0
+            value, where = getattr(self, f.name), f"world.road_users.{f.name}"
+            if isinstance(value, BoxSize):
+                for axis in ("length", "width", "height"):
+                    _check_range(f"{where}.{axis}", getattr(value, axis), "0 < low <= high (m)")
+            elif isinstance(value, tuple):
+                signed = f.name in SIGNED_ROAD_USER_RANGES
+                _check_range(where, value, "low <= high" if signed else "0 <= low <= high")
+            elif value < 0:
+                raise ValueError(f"{where}={value} must be >= 0")
+
+
+# RoadUserConfig ranges that may be negative (an offset to either side, log times before 0), and what a range
+# may be, by the words its error gives.
+SIGNED_ROAD_USER_RANGES = ("static_lateral_offset", "pedestrian_start_time", "jaywalker_start_time")
+RANGE_RULES = {
+    "low <= high": lambda low, high: low <= high,
+    "0 <= low <= high": lambda low, high: 0 <= low <= high,
+    "0 < low <= high (m)": lambda low, high: 0 < low <= high,
+}
+
+
+def _check_range(where: str, value: tuple[float, float], rule: str) -> None:
+    if not RANGE_RULES[rule](*value):
+        raise ValueError(f"{where}={list(value)} must be [low, high] with {rule}")
+
+
+@dataclass(frozen=True)
 class WorldConfig:
     map: MapConfig = field(default_factory=MapConfig)
     lights: LightConfig = field(default_factory=LightConfig)
     traffic: TrafficConfig = field(default_factory=TrafficConfig)
     expert: ExpertConfig = field(default_factory=ExpertConfig)
+    road_users: RoadUserConfig = field(default_factory=RoadUserConfig)
     log: LogConfig = field(default_factory=LogConfig)
     reference_planner: ReferencePlannerConfig = field(default_factory=ReferencePlannerConfig)
 
@@ -134,3 +241,21 @@ class WorldConfig:
     def from_dict(cls, data: dict | None) -> WorldConfig:
         """Build from a plain (Hydra) mapping; unknown keys and empty ranges are errors that name them."""
         return from_dict(cls, data, "world")
+
+
+def legacy_fingerprint_form(world: WorldConfig | dict) -> dict:
+    """The world as the data-store and training fingerprints take it: its nodes, without `road_users` while
+    that is the default. The node came after stores and runs were made, and its default is what they were
+    made with (inline constants then), so at the default their fingerprints stay; any other value enters
+    them. `world` is a WorldConfig (the store) or the plain resolved `world` node (the training knobs)."""
+    if isinstance(world, WorldConfig):
+        nodes = {f.name: getattr(world, f.name) for f in dataclasses.fields(world)}
+        at_default = world.road_users == RoadUserConfig()
+    else:
+        nodes = dict(world)
+        at_default = "road_users" in nodes and (
+            from_dict(RoadUserConfig, nodes["road_users"], "world.road_users") == RoadUserConfig()
+        )
+    if at_default:
+        del nodes["road_users"]
+    return nodes

@@ -8,10 +8,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from flowr2a.world.agents import Agent, Driver
-from flowr2a.world.config import ExpertConfig
+from flowr2a.world.config import ExpertConfig, RoadUserConfig
 
 
-def sample_expert(cfg: ExpertConfig, limit: float, rng: np.random.Generator) -> tuple[Driver, dict]:
+def sample_expert(
+    cfg: ExpertConfig, users: RoadUserConfig, limit: float, rng: np.random.Generator
+) -> tuple[Driver, dict]:
     """A driver plus the list of rule deviations it was given (kept in the log for statistics)."""
     deviations = {
         "speeding": rng.random() < cfg.speeding_probability,
@@ -24,13 +26,14 @@ def sample_expert(cfg: ExpertConfig, limit: float, rng: np.random.Generator) -> 
     )
     driver = Driver(
         desired_speed=speed,
-        headway=0.5 if deviations["tailgates"] else rng.uniform(*cfg.headway),
+        headway=users.tailgate_headway if deviations["tailgates"] else rng.uniform(*cfg.headway),
         max_accel=rng.uniform(*cfg.max_accel),
         comfort_decel=rng.uniform(*cfg.comfort_decel),
-        min_gap=1.5 if deviations["tailgates"] else 2.5,
-        max_decel=8.0,
+        min_gap=users.tailgate_min_gap if deviations["tailgates"] else users.ego_min_gap,
+        max_decel=users.ego_max_decel,
         ignores_lights=deviations["runs_lights"],
-        max_lateral_accel=rng.uniform(*cfg.max_lateral_accel) * (1.5 if deviations["speeding"] else 1.0),
+        max_lateral_accel=rng.uniform(*cfg.max_lateral_accel)
+        * (users.speeding_lateral_accel_factor if deviations["speeding"] else 1.0),
     )
     return driver, deviations
 
@@ -47,8 +50,8 @@ class EgoBehaviour:
     lane_offsets: list[float]  # lateral offsets of the lanes it may move to (0 = its own lane)
     trigger_distance: float
     change_duration: float
+    wander_length: float  # m per wander cycle
     wander_amplitude: float = 0.0
-    wander_length: float = 60.0  # m per wander cycle
     wander_phase: float = 0.0
     base: float = 0.0
     change_start: float | None = None

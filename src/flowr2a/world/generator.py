@@ -3,7 +3,6 @@ are the scenes (so that two-frame comfort is defined), each cut as NAVSIM cuts a
 
 from __future__ import annotations
 
-import dataclasses
 import hashlib
 from collections.abc import Iterator
 
@@ -112,10 +111,10 @@ def driving_command(centerline: np.ndarray, ego_xy: np.ndarray) -> int:
     return int(DrivingCommand.STRAIGHT)
 
 
-def generate_log(
-    cfg: WorldConfig, seed: int, split: str, log_index: int, with_reference: bool = True
-) -> list[Scene]:
-    """All frames of one log as scenes. Deterministic in (seed, split, log_index) and the config."""
+def generate_log(cfg: WorldConfig, seed: int, split: str, log_index: int) -> list[Scene]:
+    """All frames of one log as scenes, without their reference plan (the scorer's EP normaliser, planned
+    where NAVSIM plans it, before scoring: `flowr2a.sim.reference_planner.planned_log`). Deterministic in
+    (seed, split, log_index) and the config."""
     rng = log_rng(seed, split, log_index)
     scene_type = choose_scene_type(cfg, rng)
     layout = build_layout(scene_type, cfg.map, rng).transform(
@@ -170,15 +169,9 @@ def generate_log(
             object_history_valid=np.ones((HISTORY_STEPS, len(keep)), dtype=bool),
             red_lights=red[HISTORY_STEPS - 1 :],
             red_lights_history=red[:HISTORY_STEPS],
-            reference_trajectory=np.zeros((40, 3)),
+            reference_trajectory=None,
             seed=seed,
         )
-        if with_reference:
-            from flowr2a.sim.reference_planner import plan_reference  # sim builds on world, not the reverse
-
-            scene = dataclasses.replace(
-                scene, reference_trajectory=plan_reference(scene, cfg.reference_planner)
-            )
         scenes.append(scene)
         previous = token
     return scenes
@@ -193,7 +186,7 @@ def _ego_frame_poses(ego_state: np.ndarray, poses: np.ndarray) -> np.ndarray:
 
 
 def generate_scenes(
-    cfg: WorldConfig, seed: int, split: str, num_logs: int, start: int = 0, with_reference: bool = True
+    cfg: WorldConfig, seed: int, split: str, num_logs: int, start: int = 0
 ) -> Iterator[Scene]:
     for log_index in range(start, start + num_logs):
-        yield from generate_log(cfg, seed, split, log_index, with_reference)
+        yield from generate_log(cfg, seed, split, log_index)

@@ -1,6 +1,6 @@
 """The drivable map of one scene: typed polygons, lane centerlines and the route centerline.
 
-Polygons follow NAVSIM's PDM drivable map (navsim_scoring.md §2.2): LANE and LANE_CONNECTOR polygons for
+Polygons follow NAVSIM's PDM drivable map (docs/scoring.md §2.2): LANE and LANE_CONNECTOR polygons for
 the interior lanes, ROADBLOCK polygons for groups of same-direction lanes, INTERSECTION polygons, and
 CARPARK_AREA. Roadblock connectors are not polygons of their own, as in NAVSIM: inside a junction the
 drivable area is the INTERSECTION polygon.

@@ -65,7 +65,9 @@ class Scene:
     object_history_valid: np.ndarray  # (16, K) bool
     red_lights: np.ndarray  # (S, M) bool: map polygon m is a lane connector whose light is red at step s
     red_lights_history: np.ndarray  # (16, M) bool
-    reference_trajectory: np.ndarray  # (40, 3) PDM-Closed-style reference plan, ego frame (EP normaliser)
+    # (40, 3) PDM-Closed-style reference plan, ego frame (EP normaliser); None as the world makes a scene:
+    # the scorer's side plans it (`flowr2a.sim.reference_planner.planned_log`).
+    reference_trajectory: np.ndarray | None
     seed: int
 
     def __post_init__(self):
@@ -84,6 +86,8 @@ class Scene:
             "reference_trajectory": (40, 3),
         }
         for name, shape in expected.items():
+            if name == "reference_trajectory" and self.reference_trajectory is None:
+                continue
             if getattr(self, name).shape != shape:
                 raise ValueError(f"Scene.{name} has shape {getattr(self, name).shape}, expected {shape}")
         steps = self.object_states.shape[0]
@@ -123,7 +127,8 @@ class Scene:
 
     # ---------------------------------------------------------------------------------- persistence
     def to_arrays(self) -> dict[str, np.ndarray]:
-        """Every field as a named numpy array (the map flattened as `road_map.<field>`)."""
+        """Every field as a named numpy array (the map flattened as `road_map.<field>`; a scene not planned
+        yet stores an empty (0, 3) reference plan)."""
         arrays = {}
         for field in dataclasses.fields(self):
             value = getattr(self, field.name)
@@ -132,6 +137,8 @@ class Scene:
                     arrays[f"road_map.{map_field.name}"] = np.asarray(getattr(value, map_field.name))
             elif field.name == "previous_token":
                 arrays[field.name] = np.asarray("" if value is None else value)
+            elif field.name == "reference_trajectory" and value is None:
+                arrays[field.name] = np.zeros((0, 3))
             else:
                 arrays[field.name] = np.asarray(value)
         return arrays
@@ -147,6 +154,8 @@ class Scene:
         for name in ("frame_index", "command", "seed"):
             kwargs[name] = int(kwargs[name])
         kwargs["previous_token"] = str(kwargs["previous_token"]) or None
+        if len(kwargs["reference_trajectory"]) == 0:
+            kwargs["reference_trajectory"] = None
         kwargs["object_track_ids"] = tuple(str(s) for s in kwargs["object_track_ids"])
         return cls(road_map=RoadMap(**map_kwargs), **kwargs)
 

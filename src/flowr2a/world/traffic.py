@@ -27,21 +27,22 @@ def ego_route(layout: MapLayout, rng: np.random.Generator) -> tuple[list[str], l
 
 
 def make_ego(layout: MapLayout, chain: list[str], cfg: WorldConfig, rng: np.random.Generator):
+    users = cfg.road_users
     path, stops = lane_path(layout, chain)
     first = layout.lanes[chain[0]]
-    driver, deviations = sample_expert(cfg.expert, first.speed_limit, rng)
+    driver, deviations = sample_expert(cfg.expert, users, first.speed_limit, rng)
     if len(chain) > 1:  # start before the junction so that the frames see the approach or the turn
         entry = stops[0][0] if stops else first.length - layout.stop_setback
-        start_s = max(5.0, entry - rng.uniform(15.0, 95.0))
+        start_s = max(users.ego_min_start, entry - rng.uniform(*users.ego_junction_approach))
     else:
-        start_s = rng.uniform(60.0, 110.0)
+        start_s = rng.uniform(*users.ego_road_start)
     ego = Agent(
         "ego",
         ObjectType.VEHICLE,
         EGO_SIZE.copy(),
         path=path,
         s=start_s,
-        speed=driver.desired_speed * rng.uniform(0.4, 1.0),
+        speed=driver.desired_speed * rng.uniform(*users.ego_speed_fraction),
         front=EGO_FRONT,
         driver=driver,
         stop_lines=stops,
@@ -53,6 +54,7 @@ def make_ego(layout: MapLayout, chain: list[str], cfg: WorldConfig, rng: np.rand
         lane_offsets=offsets,
         trigger_distance=cfg.expert.lane_change_trigger,
         change_duration=rng.uniform(*cfg.expert.lane_change_duration),
+        wander_length=users.ego_wander_length,
         wander_amplitude=rng.uniform(*cfg.expert.wander_amplitude) if deviations["wanders"] else 0.0,
         wander_phase=rng.uniform(0, 2 * np.pi),
     )
@@ -78,7 +80,8 @@ def populate(
     layout: MapLayout, ego: Agent, ego_chain: list[str], cfg: WorldConfig, rng: np.random.Generator
 ) -> list[Agent]:
     """Every non-ego road user, placed without overlaps with the ego or each other."""
-    traffic = cfg.traffic
+    traffic, users = cfg.traffic, cfg.road_users
+    end_margin = users.spawn_lane_end_margin
     agents: list[Agent] = []
     counter = {"n": 0}
 
@@ -92,18 +95,18 @@ def populate(
     taken[ego_lane].append(ego.s)
 
     if rng.random() < traffic.lead_vehicle_probability:
-        lead_s = ego.s + rng.uniform(10.0, 45.0)
-        if lead_s < layout.lanes[ego_lane].length - 5:
+        lead_s = ego.s + rng.uniform(*users.lead_gap)
+        if lead_s < layout.lanes[ego_lane].length - end_margin:
             driver = sample_driver(traffic, layout.lanes[ego_lane].speed_limit, rng)
             if rng.random() < traffic.lead_brake_probability:
-                driver.brake_time = rng.uniform(2.0, 9.0)
-                driver.brake_speed = driver.desired_speed * rng.uniform(0.0, 0.4)
+                driver.brake_time = rng.uniform(*users.lead_brake_time)
+                driver.brake_speed = driver.desired_speed * rng.uniform(*users.lead_brake_speed_fraction)
             path, stops = lane_path(layout, ego_chain)
             agents.append(
                 Agent(
                     new_id("veh"),
                     ObjectType.VEHICLE,
-                    sample_size(ObjectType.VEHICLE, rng),
+                    sample_size(ObjectType.VEHICLE, users, rng),
                     path=path,
                     s=lead_s,
                     speed=min(ego.speed, driver.desired_speed),
@@ -120,14 +123,14 @@ def populate(
         length = lane.length
         count = rng.poisson(rng.uniform(*traffic.vehicles_per_100m) * length / 100.0)
         for _ in range(count):
-            s = rng.uniform(0.0, length - 5.0)
-            if not _free(s, taken[lane.id], 14.0):
+            s = rng.uniform(0.0, length - end_margin)
+            if not _free(s, taken[lane.id], users.vehicle_spacing):
                 continue
             taken[lane.id].append(s)
             chain = random_lane_chain(layout, lane.id, rng)
             path, stops = lane_path(layout, chain)
             driver = sample_driver(traffic, lane.speed_limit, rng)
-            size = sample_size(ObjectType.VEHICLE, rng)
+            size = sample_size(ObjectType.VEHICLE, users, rng)
             agents.append(
                 Agent(
                     new_id("veh"),
@@ -135,7 +138,7 @@ def populate(
                     size,
                     path=path,
                     s=s,
-                    speed=driver.desired_speed * rng.uniform(0.5, 1.0),
+                    speed=driver.desired_speed * rng.uniform(*users.vehicle_speed_fraction),
                     front=0.5 * size[0],
                     lateral=_jitter(traffic, rng),
                     driver=driver,
@@ -147,75 +150,79 @@ def populate(
     for _ in range(int(rng.integers(traffic.parked_vehicles[0], traffic.parked_vehicles[1] + 1))):
         lane = rightmost[int(rng.integers(len(rightmost)))]
         length = lane.length
-        s = rng.uniform(10.0, length - 10.0)
-        if not _free(s, taken[lane.id], 10.0):
+        s = rng.uniform(users.parked_lane_margin, length - users.parked_lane_margin)
+        if not _free(s, taken[lane.id], users.parked_spacing):
             continue
         taken[lane.id].append(s)
-        size = sample_size(ObjectType.VEHICLE, rng)
+        size = sample_size(ObjectType.VEHICLE, users, rng)
         path = lane_path(layout, [lane.id])[0]
-        offset = -(0.5 * lane.width - 0.5 * size[1] + rng.uniform(0.2, 0.6))  # mostly on the kerb side
+        offset = -(0.5 * lane.width - 0.5 * size[1] + rng.uniform(*users.parked_kerb_overhang))  # on the kerb
         agents.append(
             Agent(new_id("parked"), ObjectType.VEHICLE, size, pose=path.pose_at(np.asarray(s), offset))
         )
 
     if rng.random() < traffic.static_obstacle_probability:
-        lane = layout.lanes[ego_lane] if rng.random() < 0.5 else lanes[int(rng.integers(len(lanes)))]
+        on_ego_lane = rng.random() < users.static_on_ego_lane_probability
+        lane = layout.lanes[ego_lane] if on_ego_lane else lanes[int(rng.integers(len(lanes)))]
         length = lane.length
-        s = min(length - 5.0, (ego.s if lane.id == ego_lane else 0.0) + rng.uniform(20.0, 70.0))
-        if _free(s, taken[lane.id], 8.0):
+        ahead_of = ego.s if lane.id == ego_lane else 0.0
+        s = min(length - end_margin, ahead_of + rng.uniform(*users.static_distance))
+        if _free(s, taken[lane.id], users.static_spacing):
             taken[lane.id].append(s)
             path = lane_path(layout, [lane.id])[0]
             kind = ObjectType(
                 rng.choice([ObjectType.TRAFFIC_CONE, ObjectType.BARRIER, ObjectType.GENERIC_OBJECT])
             )
-            count = 4 if kind == ObjectType.TRAFFIC_CONE else 1
-            lateral = rng.uniform(-0.8, 0.8)
+            count = users.cone_count if kind == ObjectType.TRAFFIC_CONE else 1
+            lateral = rng.uniform(*users.static_lateral_offset)
             for k in range(count):
-                pose = path.pose_at(np.asarray(s + 1.5 * k), lateral - 0.4 * k * np.sign(lateral + 1e-9))
+                aside = users.cone_step_aside * k * np.sign(lateral + 1e-9)
+                pose = path.pose_at(np.asarray(s + users.cone_spacing * k), lateral - aside)
                 if kind == ObjectType.BARRIER:
                     pose[2] += np.pi / 2  # across the lane
-                agents.append(Agent(new_id("static"), kind, sample_size(kind, rng), pose=pose))
+                agents.append(Agent(new_id("static"), kind, sample_size(kind, users, rng), pose=pose))
 
     for _ in range(int(rng.integers(traffic.pedestrians[0], traffic.pedestrians[1] + 1))):
         crossing = layout.crossings[int(rng.integers(len(layout.crossings)))]
         start, end = (crossing.start, crossing.end) if rng.random() < 0.5 else (crossing.end, crossing.start)
-        jitter = rng.normal(0.0, 0.7, 2)
+        jitter = rng.normal(0.0, users.pedestrian_position_std, 2)
         agents.append(
             Agent(
                 new_id("ped"),
                 ObjectType.PEDESTRIAN,
-                sample_size(ObjectType.PEDESTRIAN, rng),
+                sample_size(ObjectType.PEDESTRIAN, users, rng),
                 start=start + jitter,
                 end=end + jitter,
-                walk_speed=rng.uniform(1.0, 1.6),
-                walk_time=rng.uniform(-4.0, 10.0),
+                walk_speed=rng.uniform(*users.pedestrian_walk_speed),
+                walk_time=rng.uniform(*users.pedestrian_start_time),
             )
         )
     if rng.random() < traffic.jaywalker_probability:  # someone stepping out in front of the ego
-        ahead = ego.path.pose_at(np.asarray(ego.s + rng.uniform(25.0, 60.0)))
+        ahead = ego.path.pose_at(np.asarray(ego.s + rng.uniform(*users.jaywalker_distance)))
         normal = np.array([-np.sin(ahead[2]), np.cos(ahead[2])])
         side = rng.choice([-1.0, 1.0])
+        half_crossing = users.jaywalker_half_crossing
         agents.append(
             Agent(
                 new_id("ped"),
                 ObjectType.PEDESTRIAN,
-                sample_size(ObjectType.PEDESTRIAN, rng),
-                start=ahead[:2] + side * 7.0 * normal,
-                end=ahead[:2] - side * 7.0 * normal,
-                walk_speed=rng.uniform(1.2, 2.0),
-                walk_time=rng.uniform(1.0, 7.0),
+                sample_size(ObjectType.PEDESTRIAN, users, rng),
+                start=ahead[:2] + side * half_crossing * normal,
+                end=ahead[:2] - side * half_crossing * normal,
+                walk_speed=rng.uniform(*users.jaywalker_walk_speed),
+                walk_time=rng.uniform(*users.jaywalker_start_time),
             )
         )
 
     if rng.random() < traffic.bicycle_probability:
         lane = rightmost[int(rng.integers(len(rightmost)))]
         length = lane.length
-        s = rng.uniform(0.0, length - 20.0)
-        if _free(s, taken[lane.id], 12.0):
+        s = rng.uniform(0.0, length - users.bicycle_lane_end_margin)
+        if _free(s, taken[lane.id], users.bicycle_spacing):
             chain = random_lane_chain(layout, lane.id, rng)
             path, stops = lane_path(layout, chain)
-            driver = sample_driver(traffic, rng.uniform(3.0, 6.0), rng)
-            size = sample_size(ObjectType.BICYCLE, rng)
+            driver = sample_driver(traffic, rng.uniform(*users.bicycle_speed_limit), rng)
+            size = sample_size(ObjectType.BICYCLE, users, rng)
             agents.append(
                 Agent(
                     new_id("bike"),
@@ -224,7 +231,7 @@ def populate(
                     path=path,
                     s=s,
                     speed=driver.desired_speed,
-                    lateral=-(0.5 * lane.width - 0.7),
+                    lateral=-(0.5 * lane.width - users.bicycle_edge_offset),
                     front=0.5 * size[0],
                     driver=driver,
                     stop_lines=stops,

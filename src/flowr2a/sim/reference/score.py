@@ -1,4 +1,4 @@
-"""Reference (slow, obvious) NAVSIM PDM scorer: navsim_scoring.md §2 - §4, with shapely polygons.
+"""Reference (slow, obvious) NAVSIM PDM scorer: docs/scoring.md §2 - §4, with shapely polygons.
 
 This is the test oracle for the fast batched scorer. Every trajectory is simulated on its own
 (`simulate_reference`) and every rule is evaluated per step with plain loops, in the order in which the
@@ -10,7 +10,7 @@ Project decisions (beyond NAVSIM itself) implemented here:
 * a track's identity record (type, "stopped" test) is its first valid step; its centroid at step t is the
   box centre at step t;
 * red lights are the on-route lane-connector polygons flagged in `scene.red_lights`; NC and TTC ignore them;
-* `ttc_time` and `ego_area` follow method_details.md §1.4 (see score_reference's docstring);
+* `ttc_time` and `ego_area` follow docs/scoring.md §6 (see score_reference's docstring);
 * the reference plan takes part in EP normalisation, pairwise or over the whole batch.
 """
 

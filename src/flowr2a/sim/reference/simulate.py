@@ -1,4 +1,4 @@
-"""Reference (slow, per-step) NAVSIM simulation of ONE ego-frame trajectory: navsim_scoring.md §1.
+"""Reference (slow, per-step) NAVSIM simulation of ONE ego-frame trajectory: docs/scoring.md §1.
 
 This is a test oracle. It is written for readability, with plain Python loops over time steps, and it is
 deliberately independent of the fast batched simulator in `flowr2a.sim`.

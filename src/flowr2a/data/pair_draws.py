@@ -1,10 +1,10 @@
-"""Inverse-density sampling of (a, r) pairs (paper, "Trajectory Sampling"):
+"""Inverse-density draws of (a, r) pairs (paper, "Trajectory Sampling"):
 
     w_i  ~  1 / (p(s_i) + eps)^alpha
 
 with p the per-scene KDE density of the vocabulary's scores, stored by the labeling. alpha = 0 gives
 uniform sampling over trajectories; alpha = 1 cancels the density, i.e. uniform over score bins. alpha is
-applied here, at sampling time, so that searching it needs no relabeling.
+applied here, when pairs are drawn, so that searching it needs no relabeling.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from flowr2a.data.config import SamplerConfig
+from flowr2a.data.config import PairDrawsConfig
 
 
 def inverse_density_weights(density: np.ndarray, alpha: float, eps: float) -> np.ndarray:
@@ -23,7 +23,7 @@ def inverse_density_weights(density: np.ndarray, alpha: float, eps: float) -> np
 
 
 def draw_pairs(
-    density: np.ndarray, cfg: SamplerConfig, generator: torch.Generator | None = None
+    density: np.ndarray, cfg: PairDrawsConfig, generator: torch.Generator | None = None
 ) -> tuple[np.ndarray, np.ndarray]:
     """Vocabulary indices for the decoder (B, decoder_draws) and, separately, the selector (B, selector_draws).
 
@@ -35,15 +35,15 @@ def draw_pairs(
     for name in ("decoder_draws", "selector_draws"):
         if not cfg.replacement and getattr(cfg, name) > num_vocab:
             raise ValueError(
-                f"sampler.{name}={getattr(cfg, name)} exceeds the vocabulary's {num_vocab} entries "
-                "(draws without replacement); lower it or set sampler.replacement=true"
+                f"pair_draws.{name}={getattr(cfg, name)} exceeds the vocabulary's {num_vocab} entries "
+                "(draws without replacement); lower it or set pair_draws.replacement=true"
             )
     return _multinomial(probabilities, cfg.decoder_draws, cfg, generator), _multinomial(
         probabilities, cfg.selector_draws, cfg, generator
     )
 
 
-def _multinomial(probabilities: torch.Tensor, n: int, cfg: SamplerConfig, generator) -> np.ndarray:
+def _multinomial(probabilities: torch.Tensor, n: int, cfg: PairDrawsConfig, generator) -> np.ndarray:
     if n == 0:  # torch refuses zero samples; a disabled draw is an empty (B, 0) array
         return np.zeros((probabilities.shape[0], 0), dtype=np.int64)
     return torch.multinomial(probabilities, n, cfg.replacement, generator=generator).numpy()

@@ -1,13 +1,13 @@
-"""The inverse-density sampler and the per-scene score density, against their definitions."""
+"""The inverse-density pair draws and the per-scene score density, against their definitions."""
 
 import numpy as np
 import pytest
 import torch
 from scipy.stats import gaussian_kde
 
-from flowr2a.data.config import DensityConfig, SamplerConfig
+from flowr2a.data.config import DensityConfig, PairDrawsConfig
 from flowr2a.data.density import score_density
-from flowr2a.data.sampler import draw_pairs, inverse_density_weights
+from flowr2a.data.pair_draws import draw_pairs, inverse_density_weights
 
 
 def skewed_scores(rng, v=2000):
@@ -61,11 +61,11 @@ def test_draws_are_separate_distinct_and_follow_the_weights():
         [score_density(skewed_scores(rng, 400), DensityConfig()) for _ in range(3)]
     )  # (3, 400)
     torch.manual_seed(0)
-    decoder, selector = draw_pairs(density, SamplerConfig(decoder_draws=20, selector_draws=7))
+    decoder, selector = draw_pairs(density, PairDrawsConfig(decoder_draws=20, selector_draws=7))
     assert decoder.shape == (3, 20) and selector.shape == (3, 7)
     assert all(len(set(row)) == len(row) for row in decoder)  # without replacement
     # Frequencies over many draws match the probabilities (with replacement to keep them independent).
-    cfg = SamplerConfig(alpha=1.0, decoder_draws=4000, selector_draws=0, replacement=True)
+    cfg = PairDrawsConfig(alpha=1.0, decoder_draws=4000, selector_draws=0, replacement=True)
     counts = np.bincount(draw_pairs(density[:1], cfg)[0][0], minlength=400)
     expected = inverse_density_weights(density[0], 1.0, cfg.eps) * 4000
     low, high = expected < np.median(expected), expected >= np.median(expected)
@@ -75,13 +75,13 @@ def test_draws_are_separate_distinct_and_follow_the_weights():
 
 def test_too_many_draws_without_replacement_is_an_error():
     with pytest.raises(ValueError, match="decoder_draws=30 exceeds the vocabulary's 16"):
-        draw_pairs(np.ones((1, 16)), SamplerConfig(decoder_draws=30))
+        draw_pairs(np.ones((1, 16)), PairDrawsConfig(decoder_draws=30))
 
 
 @pytest.mark.parametrize(
     "kwargs, message",
     [({"alpha": 1.5}, "alpha=1.5"), ({"eps": 0.0}, "eps=0.0"), ({"selector_draws": -1}, "selector_draws=-1")],
 )
-def test_bad_sampler_config(kwargs, message):
+def test_bad_pair_draws_config(kwargs, message):
     with pytest.raises(ValueError, match=message):
-        SamplerConfig(**kwargs)
+        PairDrawsConfig(**kwargs)

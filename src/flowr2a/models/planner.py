@@ -1,0 +1,41 @@
+"""The planner contract: what the evaluation, the latency breakdown, stage 2 and the reports ask of a planner's
+plain-torch model (FlowR2A and every baseline in `flowr2a.models`), whatever it does inside.
+
+A planner perceives a batch once (`encode_scene`), proposes N trajectories with one score each
+(`propose`; the selected plan is the highest-scored proposal, as NAVSIM evaluates a submission) and names the
+steps of planning one scene for the latency table (`timed_plan`). `sampling` is the inference config of the
+command line: FlowR2A reads all of it (`SamplingConfig`); a baseline reads only `num_proposals` where it
+ranks a set (Hydra-MDP's top N), and its own inference knobs are `model.*` keys set on the loaded module
+(`PlannerModule.apply_inference_knobs`; which keys, the registry says: `flowr2a.planners`).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Protocol, runtime_checkable
+
+import torch
+from torch import Tensor
+
+from flowr2a.models.perception import SceneFeatures
+
+# `step(name, fn)` runs fn() as the planning step `name` and returns its result (latency.py times it).
+Step = Callable[[str, Callable[[], object]], object]
+
+
+@runtime_checkable
+class Planner(Protocol):
+    def encode_scene(self, batch: dict[str, Tensor]) -> SceneFeatures:
+        """The batch's perception (B scenes), with the imitation anchor `anchor` (B, 8, 3)."""
+        ...
+
+    def propose(
+        self, features: SceneFeatures, sampling, generator: torch.Generator | None = None
+    ) -> tuple[Tensor, Tensor]:
+        """Proposals (B, N, 8, 3) in the ego frame and their scores (B, N), higher is better; `generator`
+        seeds whatever is random."""
+        ...
+
+    def timed_plan(self, batch: dict[str, Tensor], sampling, step: Step) -> None:
+        """Plan the batch, each component run through `step(name, fn)`."""
+        ...
