@@ -11,12 +11,15 @@ from __future__ import annotations
 import dataclasses
 import functools
 import importlib
+import typing
 from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
 from conftest import composed
 from omegaconf import OmegaConf
+
+from flowr2a.planners import REGISTRY
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -43,7 +46,20 @@ class Group:
 # pins: the default model's sizes are strict xfails, so that aligning them fails here until this is updated.
 PINNED = "RewardEncoderConfig() is pinned to the reference sizes (model=paper) by tests/test_reward_encoder.py"
 REWARD_ENCODER_SIZES = ("embed_dim", "cond_dim", "continuous_hidden", "array_hidden", "fusion_hidden")
-BASELINE = "flowr2a.models.{}:{}Config"
+
+
+def baseline_groups() -> list[Group]:
+    """One group per baseline of the planner registry, its config dataclass the one its model is built
+    from (the type of the model's `cfg`): a new planner is checked without being listed here."""
+    groups = []
+    for entry in REGISTRY.values():
+        if entry.kind != "flowr2a":
+            config = typing.get_type_hints(entry.model_class().__init__)["cfg"]
+            option = f"model={entry.config_option}"
+            groups.append(Group(option, "model", f"{config.__module__}:{config.__name__}", (option,)))
+    return groups
+
+
 GROUPS = (
     Group("world", "world", "flowr2a.world.config:WorldConfig"),
     Group("sim", "sim", "flowr2a.sim.config:ScorerConfig"),
@@ -55,11 +71,7 @@ GROUPS = (
           known_mismatches=tuple((f"reward_encoder.{name}", PINNED) for name in REWARD_ENCODER_SIZES)),
     Group("model=paper:reward_encoder", "model.reward_encoder", "flowr2a.models.reward_encoder:RewardEncoderConfig",
           ("model=paper",)),
-    Group("model=transfuser", "model", BASELINE.format("transfuser", "Transfuser"), ("model=transfuser",)),
-    Group("model=hydra_mdp", "model", BASELINE.format("hydra_mdp", "HydraMDP"), ("model=hydra_mdp",)),
-    Group("model=diffusiondrive", "model", BASELINE.format("diffusiondrive", "DiffusionDrive"),
-          ("model=diffusiondrive",)),
-    Group("model=ipad", "model", BASELINE.format("ipad", "IPad"), ("model=ipad",)),
+    *baseline_groups(),
     Group("sampling", "sampling", "flowr2a.models.sampling_config:SamplingConfig"),
     Group("stage2_sampling", "stage2_sampling", "flowr2a.models.sampling_config:SamplingConfig"),
     Group("stages", "stages", "flowr2a.training.stages:StagesConfig"),

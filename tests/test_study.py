@@ -16,7 +16,6 @@ from flowr2a.app.build import build_data, load_trained
 from flowr2a.evaluation.evaluate import EvaluationPoint, evaluate_planner, evaluate_points
 from flowr2a.reports.grid_points import grid_points
 from flowr2a.tracking.run_store import RunStore
-from flowr2a.training.planners import planner_class
 
 # The cfg grid (7 CFG scales x 3 seeds on Table 4's per-timestep model) narrowed to seed 0 on tiny data:
 # one training, then its 6 other points in one evaluation process.
@@ -84,7 +83,7 @@ def test_points_evaluated_in_one_pass_equal_their_own_evaluations(tiny_run):
     cfg = composed(f"data.root={tiny_run.data}", *TINY_RUN)
     job, data, sampling, evaluation = build_data(cfg)
     data.setup("test")
-    module = load_trained(planner_class("flowr2a"), tiny_run.checkpoint, cfg)
+    module = load_trained("flowr2a", tiny_run.checkpoint, cfg)
     evaluation = dataclasses.replace(evaluation, latency_scenes=0)
     variants = [sampling, dataclasses.replace(sampling, cfg_scale=2.0, num_proposals=6)]
     torch.manual_seed(0)

@@ -2,11 +2,12 @@
 (what `train.py` builds and `evaluate.py` loads, the display names of results and reports, which `model.*`
 keys are inference knobs, which config keys only one planner reads).
 
-Adding a planner: its model file (`flowr2a/models/<name>.py`, implementing `flowr2a.models.planner.Planner`),
-its LightningModule (a `flowr2a.training.planner_module.PlannerModule`), its YAML (`conf/model/<name>.yaml`
-with `kind: <name>`) and one `PlannerEntry` below. The module class is named by its import path and
-imported when asked for, so that this table stays plain data that any layer may read (the evaluation's
-results table, the run store's knob split, the reports) without importing Lightning.
+Adding a baseline planner is three things: its model file (`flowr2a/models/<name>.py`, a
+`flowr2a.models.planner.BaselinePlanner`: the `Planner` contract plus its losses and the data it takes), its
+YAML (`conf/model/<name>.yaml` with `kind: <name>`) and one `PlannerEntry` below; the generic
+`BaselineModule` trains it. Classes are named by their import paths and imported when asked for, so that this
+table stays plain data that any layer may read (the evaluation's results table, the run store's knob split,
+the reports) without importing torch or Lightning.
 """
 
 from __future__ import annotations
@@ -21,7 +22,8 @@ class PlannerEntry:
     config_option: str  # conf/model/<option>.yaml: the `model` value grids and reports name it by
     display_name: str  # in results tables, reports and figures
     proposals: str  # how many proposals it chooses among, as Table 1 labels it
-    module: str  # import path of its LightningModule class
+    model: str  # import path of its plain-torch model class
+    module: str = "flowr2a.training.baseline_module.BaselineModule"  # and of its LightningModule class
     # `model.*` keys read at inference only: re-evaluated on a trained checkpoint, not part of the training
     # fingerprint (`flowr2a.tracking.knobs`), set on a loaded module by `apply_inference_knobs`.
     inference_keys: tuple[str, ...] = ()
@@ -30,8 +32,16 @@ class PlannerEntry:
     own_knobs: tuple[str, ...] = ()
 
     def module_class(self):
-        path, name = self.module.rsplit(".", 1)
-        return getattr(importlib.import_module(path), name)
+        return imported(self.module)
+
+    def model_class(self):
+        return imported(self.model)
+
+
+def imported(path: str):
+    """The object at a dotted import path (`package.module.Name`)."""
+    module, name = path.rsplit(".", 1)
+    return getattr(importlib.import_module(module), name)
 
 
 FLOWR2A_KNOBS = (
@@ -57,18 +67,18 @@ FLOWR2A_KNOBS = (
 )  # the baselines share the rest: world, sim, features, vocab, data, model, the perception losses, optim,
 # stage 1's epochs, the evaluation and sampling.num_proposals (Hydra-MDP's top N)
 
-BASELINES = "flowr2a.training.baseline_modules."
 REGISTRY = {
     entry.kind: entry
     for entry in (
-        PlannerEntry("flowr2a", "default", "FlowR2A", "N=60", "flowr2a.training.flowr2a_module.FlowR2AModule",
-                     own_knobs=FLOWR2A_KNOBS),
-        PlannerEntry("transfuser", "transfuser", "Transfuser", "1", BASELINES + "TransfuserModule"),
-        PlannerEntry("hydra_mdp", "hydra_mdp", "Hydra-MDP", "V", BASELINES + "HydraMDPModule",
+        PlannerEntry("flowr2a", "default", "FlowR2A", "N=60", "flowr2a.models.flowr2a.FlowR2A",
+                     "flowr2a.training.flowr2a_module.FlowR2AModule", own_knobs=FLOWR2A_KNOBS),
+        PlannerEntry("transfuser", "transfuser", "Transfuser", "1", "flowr2a.models.transfuser.Transfuser"),
+        PlannerEntry("hydra_mdp", "hydra_mdp", "Hydra-MDP", "V", "flowr2a.models.hydra_mdp.HydraMDP",
                      inference_keys=("inference_weights",)),  # its aggregation weights
-        PlannerEntry("diffusiondrive", "diffusiondrive", "DiffusionDrive", "20", BASELINES + "DiffusionDriveModule",
+        PlannerEntry("diffusiondrive", "diffusiondrive", "DiffusionDrive", "20",
+                     "flowr2a.models.diffusiondrive.DiffusionDrive",
                      inference_keys=("inference_noise_timestep", "inference_timesteps")),  # truncated diffusion
-        PlannerEntry("ipad", "ipad", "iPad", "64", BASELINES + "IPadModule"),
+        PlannerEntry("ipad", "ipad", "iPad", "64", "flowr2a.models.ipad.IPad"),
     )
 }  # fmt: skip
 

@@ -20,7 +20,7 @@ from flowr2a.models.sampling_config import SamplingConfig
 from flowr2a.planners import REGISTRY
 from flowr2a.tracking import run_dirs  # noqa: F401  (the resolvers configs use: ${add:...} of some grids)
 from flowr2a.training.datamodule import DenseRewardDataModule
-from flowr2a.training.planners import check_overrides, planner_class, planner_kind, planner_module
+from flowr2a.training.planners import check_overrides, load_planner, planner_kind, planner_module
 from flowr2a.training.stages import StagesConfig
 
 RUN_NUMBERS = {  # top-level knobs: (key, whole number?, null allowed?, lowest allowed)
@@ -118,9 +118,9 @@ def labeled_splits(data: DenseRewardDataModule):
         data.scene_pool.close()
 
 
-def load_trained(module_class, checkpoint: Path, cfg: DictConfig):
-    """A trained module with this config's inference knobs (a baseline's `model.inference_*`) applied."""
-    module = module_class.load_from_checkpoint(checkpoint, map_location="cpu")
+def load_trained(kind: str, checkpoint: Path, cfg: DictConfig):
+    """A trained `kind` module with this config's inference knobs (a baseline's `model.inference_*`) applied."""
+    module = load_planner(kind, checkpoint)
     module.apply_inference_knobs(plain(cfg, "model"))
     return module
 
@@ -136,7 +136,7 @@ def load_checkpoint(cfg: DictConfig):
     kind = planner_kind(cfg)
     check_readable(path)
     try:
-        module = load_trained(planner_class(kind), path, cfg)
+        module = load_trained(kind, path, cfg)
     except TypeError as error:  # the saved hyper-parameters are another planner class's arguments
         raise ValueError(
             f"checkpoint {path} does not hold a {kind} planner ({error}); pass the model= it was trained "

@@ -28,7 +28,7 @@ from flowr2a.evaluation.evaluate import EvaluationPoint, evaluate_points
 from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
 from flowr2a.tracking.run_record import RunRecord
 from flowr2a.tracking.run_store import RunStore
-from flowr2a.training.planners import check_overrides, planner_class, planner_kind
+from flowr2a.training.planners import check_overrides, planner_kind
 
 CONF = Path(__file__).resolve().parents[3] / "conf"
 
@@ -96,7 +96,7 @@ def _evaluate(points, configs, fingerprints, pending, source: dict, checkpoint: 
     job, data, _, _ = configs[pending[0]]
     data.prepare_data()
     data.setup("test")
-    module = load_trained(planner_class(planner_kind(first)), checkpoint, first)
+    module = load_trained(planner_kind(first), checkpoint, first)
     reused = {"status": "reused", "from_run": source["run_id"], "checkpoint": str(checkpoint), "done": True}
     records = [
         RunRecord.create(points[i].run_dir, points[i].cfg, points[i].overrides, fingerprints[i])

@@ -85,7 +85,7 @@ def reuse(cfg, module, data, record: RunRecord, source: dict, checkpoint: Path):
     record.update(training={**training, "seconds": 0.0})
     print(f"reusing the model of run {source['run_id']} (same training fingerprint)")
     data.setup("test")
-    return load_trained(type(module), checkpoint, cfg)
+    return load_trained(planner_kind(cfg), checkpoint, cfg)
 
 
 def train_here(cfg, module, data, record: RunRecord, unfinished, callbacks):

@@ -45,9 +45,11 @@ from torch import Tensor, nn
 
 from flowr2a.config_utils import from_dict
 from flowr2a.data.features import FeatureConfig
+from flowr2a.data.kmeans import kmeans_anchors
 from flowr2a.flow.trajectory_codec import TrajectoryCodec
 from flowr2a.models.embeddings import PoseEmbedding, sinusoidal_embedding
 from flowr2a.models.perception import POSE_DIMS, PerceptionConfig, PerceptionEncoder, SceneFeatures
+from flowr2a.models.planner import BaselinePlanner
 from flowr2a.models.sampling_config import SamplingConfig
 from flowr2a.models.selector import waypoint_grid
 
@@ -222,7 +224,7 @@ class CascadeLayer(nn.Module):
         return q, poses, logits
 
 
-class DiffusionDrive(nn.Module):
+class DiffusionDrive(BaselinePlanner):
     def __init__(self, cfg: DiffusionDriveConfig):
         super().__init__()
         self.cfg = cfg
@@ -248,6 +250,26 @@ class DiffusionDrive(nn.Module):
             nn.Linear(cfg.d_time, cfg.ffn_dim), nn.Mish(), nn.Linear(cfg.ffn_dim, d)
         )
         self.layers = nn.ModuleList(CascadeLayer(cfg) for _ in range(cfg.num_layers))
+
+    @classmethod
+    def from_config(cls, model: dict, features: FeatureConfig, vocab: dict) -> DiffusionDrive:
+        return cls(DiffusionDriveConfig.from_dict(model, features))
+
+    def take_data(self, data, fit: bool) -> None:
+        if fit and not bool(self.anchors_set):  # a resumed fit gets the checkpoint's anchors after this
+            cfg = self.cfg
+            humans = data.human_trajectories("train")  # (N, 8, 3)
+            anchors = kmeans_anchors(humans, cfg.num_anchors, cfg.kmeans_iterations, cfg.kmeans_seed)
+            self.set_anchors(torch.from_numpy(anchors).to(self.anchors.device))
+
+    def apply_inference_knobs(self, model: dict) -> None:
+        knobs = {k: model[k] for k in ("inference_noise_timestep", "inference_timesteps") if k in model}
+        if knobs:
+            self.set_inference_steps(**knobs)
+
+    def planner_losses(self, features, batch, split, online) -> dict[str, Tensor]:
+        """The winner-takes-all L1 + focal classification loss, summed over the cascade."""
+        return self.losses(self.training_predictions(features), batch["target/human_poses"].float())
 
     def set_anchors(self, anchors: Tensor) -> None:
         if tuple(anchors.shape) != tuple(self.anchors.shape):

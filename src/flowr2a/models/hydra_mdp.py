@@ -34,7 +34,9 @@ from torch import Tensor, nn
 
 from flowr2a.config_utils import from_dict
 from flowr2a.data.features import FeatureConfig
+from flowr2a.data.label_schema import TERNARY
 from flowr2a.models.perception import POSE_DIMS, PerceptionConfig, PerceptionEncoder, SceneFeatures
+from flowr2a.models.planner import BaselinePlanner
 from flowr2a.models.sampling_config import SamplingConfig
 
 GATES = ("nc", "nc_v1", "dac", "ddc", "ddc_v1", "tlc")  # multiplicative in PDMS / EPDMS
@@ -161,7 +163,7 @@ class ScorerLayer(nn.Module):
         return self.norm_ffn(q + self.drop(self.ffn(q)))
 
 
-class HydraMDP(nn.Module):
+class HydraMDP(BaselinePlanner):
     def __init__(self, cfg: HydraMDPConfig):
         super().__init__()
         self.cfg = cfg
@@ -176,6 +178,44 @@ class HydraMDP(nn.Module):
         self.layers = nn.ModuleList(ScorerLayer(cfg) for _ in range(cfg.num_layers))
         self.heads = nn.ModuleDict({name: _mlp(d, cfg.head_hidden, 1) for name in cfg.score_heads})
         self.imitation_head = _mlp(d, cfg.head_hidden, 1, hidden_layers=2)  # GTRS: 256 -> 1024 -> 1024 -> 1
+
+    @classmethod
+    def from_config(cls, model: dict, features: FeatureConfig, vocab: dict) -> HydraMDP:
+        return cls(HydraMDPConfig.from_dict(model, features, int(vocab["size"])))
+
+    def take_data(self, data, fit: bool) -> None:
+        if fit:  # a resumed fit gets the checkpoint's (equal) vocabulary right after this
+            self.set_vocabulary(torch.from_numpy(data.vocabulary_poses()).to(self.vocabulary.device))
+        data.serve_vocab_labels(tuple(self.cfg.score_heads))  # the losses read every entry's labels
+
+    def apply_inference_knobs(self, model: dict) -> None:
+        weights = model.get("inference_weights")
+        if weights is not None:
+            check_inference_weights(weights, tuple(self.cfg.score_heads))
+            self.set_inference_weights(weights)
+
+    def planner_losses(self, features, batch, split, online) -> dict[str, Tensor]:
+        """Per-head BCE against the labels of the whole vocabulary (`vocab/<metric>`), weighted by
+        `score_heads`, plus the imitation cross-entropy."""
+        cfg = self.cfg
+        entries = None  # the whole vocabulary, or GTRS-Dense's random share of it per step
+        if self.training and cfg.train_vocab_fraction < 1:
+            count = max(1, round(cfg.train_vocab_fraction * cfg.num_vocab))
+            entries = torch.randperm(cfg.num_vocab, device=self.vocabulary.device)[:count]  # (V',)
+        logits = self.score_vocabulary(features, entries)  # (B, V') each
+        out = {}
+        for name in cfg.score_heads:
+            label = batch[f"vocab/{name}"].float()  # (B, V)
+            label = label if entries is None else label[:, entries]
+            target = (label == 1.0).float() if name in TERNARY else label  # 0.5 -> 0 (GTRS)
+            out[name] = F.binary_cross_entropy_with_logits(logits[name], target)
+        poses = self.vocabulary if entries is None else self.vocabulary[entries]
+        target = imitation_target(poses, batch["target/human_poses"].float(), cfg.imitation_temperature)  # (B, V')
+        out[IMITATION] = -(target * logits[IMITATION].log_softmax(dim=-1)).sum(-1).mean()
+        out["total"] = cfg.imitation_weight * out[IMITATION] + sum(
+            w * out[k] for k, w in cfg.score_heads.items()
+        )
+        return out
 
     def set_vocabulary(self, poses: Tensor) -> None:
         if tuple(poses.shape) != tuple(self.vocabulary.shape):

@@ -45,6 +45,7 @@ from flowr2a.data.features import FeatureConfig
 from flowr2a.data.label_schema import TERNARY
 from flowr2a.models.embeddings import PoseEmbedding
 from flowr2a.models.perception import POSE_DIMS, PerceptionConfig, PerceptionEncoder, SceneFeatures
+from flowr2a.models.planner import BaselinePlanner
 from flowr2a.models.sampling_config import SamplingConfig
 from flowr2a.models.selector import waypoint_grid
 
@@ -205,7 +206,7 @@ def _mlp(d_in: int, d_hidden: int, d_out: int) -> nn.Sequential:
     )
 
 
-class IPad(nn.Module):
+class IPad(BaselinePlanner):
     def __init__(self, cfg: IPadConfig):
         super().__init__()
         self.cfg = cfg
@@ -219,6 +220,22 @@ class IPad(nn.Module):
         self.pose_head = _mlp(cfg.num_poses * d, cfg.ffn_dim, cfg.num_poses * POSE_DIMS)
         self.score_head = _mlp(d, cfg.ffn_dim, len(cfg.score_names))
         self.ego_area_head = _mlp(d, d, 2)
+
+    @classmethod
+    def from_config(cls, model: dict, features: FeatureConfig, vocab: dict) -> IPad:
+        return cls(IPadConfig.from_dict(model, features))
+
+    def planner_losses(self, features, batch, split, online) -> dict[str, Tensor]:
+        """The refinement's winner-takes-all L1 plus its scorer's BCE against online labels of its own
+        final proposals on the first scenes of the batch (`labeled_scenes`)."""
+        if online is None:
+            raise RuntimeError("iPad labels its proposals online: fit with datamodule= (or attach_data)")
+        poses, tokens = self.refine(features)  # (B, K, P, 3) per decode, (B, K*P, D)
+        n = self.cfg.labeled_scenes(len(tokens))  # the first n scenes of the shuffled batch
+        labels = online.label(split, batch["scene_index"][:n], poses[-1][:n], self.cfg.labels)
+        # (n, K) each, ego_area (n, K, P, 2)
+        logits = self.score(tokens[:n])
+        return self.losses(poses, logits, labels, batch["target/human_poses"].float())
 
     def encode_scene(self, batch: dict[str, Tensor]) -> SceneFeatures:
         return self.perception(batch["input/bev_input"], batch["input/ego_status"], batch["input/command"])

@@ -7,6 +7,10 @@ steps of planning one scene for the latency table (`timed_plan`). `sampling` is 
 command line: FlowR2A reads all of it (`SamplingConfig`); a baseline reads only `num_proposals` where it
 ranks a set (Hydra-MDP's top N), and its own inference knobs are `model.*` keys set on the loaded module
 (`PlannerModule.apply_inference_knobs`; which keys, the registry says: `flowr2a.planners`).
+
+A baseline's model also carries what training it needs (`BaselinePlanner`): its construction from the
+config, its planner losses, the data it takes and its inference knobs, so that one generic LightningModule
+(`flowr2a.training.baseline_module.BaselineModule`) trains every baseline and a new one is one model file.
 """
 
 from __future__ import annotations
@@ -15,8 +19,9 @@ from collections.abc import Callable
 from typing import Protocol, runtime_checkable
 
 import torch
-from torch import Tensor
+from torch import Tensor, nn
 
+from flowr2a.data.features import FeatureConfig
 from flowr2a.models.perception import SceneFeatures
 
 # `step(name, fn)` runs fn() as the planning step `name` and returns its result (latency.py times it).
@@ -39,3 +44,26 @@ class Planner(Protocol):
     def timed_plan(self, batch: dict[str, Tensor], sampling, step: Step) -> None:
         """Plan the batch, each component run through `step(name, fn)`."""
         ...
+
+
+class BaselinePlanner(nn.Module):
+    """A baseline's plain-torch model as the generic `BaselineModule` trains it; hooks a planner does not
+    need keep these defaults. It also implements `Planner` (encode_scene, propose, timed_plan)."""
+
+    @classmethod
+    def from_config(cls, model: dict, features: FeatureConfig, vocab: dict) -> BaselinePlanner:
+        """From its `model` config node (without `kind`), the features and the vocabulary config."""
+        raise NotImplementedError
+
+    def planner_losses(
+        self, features: SceneFeatures, batch: dict[str, Tensor], split: str, online
+    ) -> dict[str, Tensor]:
+        """Its own loss terms on a batch of `split`, with their weighted sum under `total`. `online`
+        labels its proposals (`flowr2a.training.online_labels.OnlineLabeler`; None without a data module)."""
+        raise NotImplementedError
+
+    def take_data(self, data, fit: bool) -> None:
+        """Take what the model needs from the set-up DenseRewardDataModule `data`; `fit`: before training."""
+
+    def apply_inference_knobs(self, model: dict) -> None:
+        """Take the inference-only keys of a `model` config node (its registry entry's) into the model."""

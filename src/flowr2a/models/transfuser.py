@@ -13,11 +13,12 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import torch
-from torch import Tensor, nn
+from torch import Tensor
 
 from flowr2a.config_utils import from_dict
 from flowr2a.data.features import FeatureConfig
 from flowr2a.models.perception import PerceptionConfig, PerceptionEncoder, SceneFeatures
+from flowr2a.models.planner import BaselinePlanner
 from flowr2a.models.sampling_config import SamplingConfig
 
 
@@ -35,11 +36,19 @@ class TransfuserConfig:
         return cls(perception=perception)
 
 
-class Transfuser(nn.Module):
+class Transfuser(BaselinePlanner):
     def __init__(self, cfg: TransfuserConfig):
         super().__init__()
         self.cfg = cfg
         self.perception = PerceptionEncoder(cfg.perception)
+
+    @classmethod
+    def from_config(cls, model: dict, features: FeatureConfig, vocab: dict) -> Transfuser:
+        return cls(TransfuserConfig.from_dict(model, features))
+
+    def planner_losses(self, features, batch, split, online) -> dict[str, Tensor]:
+        """None of its own: its trajectory is the imitation head, trained by the perception losses."""
+        return {"total": features.anchor.new_zeros(())}
 
     def encode_scene(self, batch: dict[str, Tensor]) -> SceneFeatures:
         return self.perception(batch["input/bev_input"], batch["input/ego_status"], batch["input/command"])

@@ -102,9 +102,9 @@ def trained_by(record: dict, runs: dict[str, dict]) -> dict | None:
 @cache
 def parameter_count(checkpoint: str, kind: str) -> int:
     """Trainable parameters of the planner saved in `checkpoint` (buffers such as a vocabulary excluded)."""
-    from flowr2a.training.planners import planner_class
+    from flowr2a.training.planners import load_planner
 
-    module = planner_class(kind).load_from_checkpoint(checkpoint, map_location="cpu")
+    module = load_planner(kind, checkpoint)
     return sum(p.numel() for p in module.parameters())
 
 

@@ -14,8 +14,15 @@ def planner_kind(cfg: DictConfig) -> str:
 
 
 def planner_class(kind: str) -> type[L.LightningModule]:
-    """What a checkpoint of `kind` is loaded with (`planner_class(kind).load_from_checkpoint`)."""
+    """The LightningModule class of `kind` (every baseline shares one: `load_planner` loads a checkpoint)."""
     return check_kind(kind).module_class()
+
+
+def load_planner(kind: str, checkpoint) -> L.LightningModule:
+    """The module of a `kind` checkpoint, on the CPU. A baseline's kind is given too: checkpoints saved
+    before the baselines shared one module class do not hold it."""
+    extra = {} if kind == "flowr2a" else {"kind": kind}
+    return planner_class(kind).load_from_checkpoint(checkpoint, map_location="cpu", **extra)
 
 
 def override_key(override: str) -> str:
