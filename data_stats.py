@@ -20,13 +20,13 @@ from flowr2a.data.config import PairDrawsConfig
 from flowr2a.data.pipeline import job_from_config, open_store_split
 from flowr2a.data.statistics import (
     DISTRIBUTION_METRICS,
-    HARD_CONSTRAINTS,
     sampled_scores,
     split_statistics,
     spread_scenes,
     violation_onsets,
     vocab_metric,
 )
+from flowr2a.sim.result import HARD_CONSTRAINTS
 from flowr2a.viz.bev import draw_scene
 
 matplotlib.use("Agg")  # files only, no display

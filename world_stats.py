@@ -18,9 +18,9 @@ from flowr2a.config_utils import from_dict
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.motion_primitives import motion_primitives
 from flowr2a.sim.reference_planner import planned_log
+from flowr2a.sim.result import HARD_CONSTRAINTS
 from flowr2a.sim.scorer import score
 from flowr2a.sim.world_statistics import (
-    HARD,
     StatsConfig,
     constant_velocity_plan,
     failure_by_progress,
@@ -52,7 +52,10 @@ def summarise(records: list[dict], stats: StatsConfig) -> dict:
         steps = {name: np.concatenate([r["steps"][name] for r in rows]) for name in ("nc", "ttc", "dac")}
         return {
             "scenes": len(rows),
-            **{f"fail_{n}": float(np.mean([r[f"fail_{n}"] for r in rows])) for n in (*HARD, "any_hard")},
+            **{
+                f"fail_{n}": float(np.mean([r[f"fail_{n}"] for r in rows]))
+                for n in (*HARD_CONSTRAINTS, "any_hard")
+            },
             **{
                 f"{n}_step_quartiles": np.percentile(s[s >= 0], [25, 50, 75]).tolist()
                 if (s >= 0).any()
@@ -60,7 +63,8 @@ def summarise(records: list[dict], stats: StatsConfig) -> dict:
                 for n, s in steps.items()
             },
             **{
-                f"human_fail_{n}": float(np.mean([r[f"human_fail_{n}"] for r in rows])) for n in (*HARD, "lk")
+                f"human_fail_{n}": float(np.mean([r[f"human_fail_{n}"] for r in rows]))
+                for n in (*HARD_CONSTRAINTS, "lk")
             },
             "scenes_with_2plus_modes": float(np.mean([r["modes"] >= 2 for r in rows])),
             "mean_modes": float(np.mean([r["modes"] for r in rows])),
@@ -84,7 +88,7 @@ def write_markdown(summary: dict, path: Path, command: str) -> None:
     keys = [k for k in summary if k != "hard_fail_by_progress_quantile"]
     cols = [
         "scenes",
-        *[f"fail_{n}" for n in (*HARD, "any_hard")],
+        *[f"fail_{n}" for n in (*HARD_CONSTRAINTS, "any_hard")],
         "scenes_with_2plus_modes",
         "mean_modes",
         "scenes_with_2plus_maneuvers",
@@ -106,7 +110,7 @@ def write_markdown(summary: dict, path: Path, command: str) -> None:
             + " | ".join(f"{row[c]:.3f}" if isinstance(row[c], float) else str(row[c]) for c in cols)
             + " |"
         )
-    human_cols = [f"human_fail_{n}" for n in (*HARD, "lk")]
+    human_cols = [f"human_fail_{n}" for n in (*HARD_CONSTRAINTS, "lk")]
     lines.append(
         "\nShare of scenes where the logged human itself fails a rule (the human penalty filter's cases):\n"
     )

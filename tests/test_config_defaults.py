@@ -44,7 +44,7 @@ class Group:
 # conf/model/default.yaml's reward encoder is the small CPU one; RewardEncoderConfig() keeps the reference
 # sizes, conf/model/paper.yaml's (its own group below checks them), which tests/test_reward_encoder.py
 # pins: the default model's sizes are strict xfails, so that aligning them fails here until this is updated.
-PINNED = "RewardEncoderConfig() is pinned to the reference sizes (model=paper) by tests/test_reward_encoder.py"
+PINNED = "RewardEncoderConfig() keeps the reference sizes (model=paper): tests/test_reward_encoder.py pins them"
 REWARD_ENCODER_SIZES = ("embed_dim", "cond_dim", "continuous_hidden", "array_hidden", "fusion_hidden")
 
 
@@ -69,8 +69,8 @@ GROUPS = (
     Group("pair_draws", "pair_draws", "flowr2a.data.config:PairDrawsConfig"),
     Group("model", "model", "flowr2a.models.flowr2a:FlowR2AConfig",
           known_mismatches=tuple((f"reward_encoder.{name}", PINNED) for name in REWARD_ENCODER_SIZES)),
-    Group("model=paper:reward_encoder", "model.reward_encoder", "flowr2a.models.reward_encoder:RewardEncoderConfig",
-          ("model=paper",)),
+    Group("model=paper:reward_encoder", "model.reward_encoder",
+          "flowr2a.models.reward_encoder:RewardEncoderConfig", ("model=paper",)),
     *baseline_groups(),
     Group("sampling", "sampling", "flowr2a.models.sampling_config:SamplingConfig"),
     Group("stage2_sampling", "stage2_sampling", "flowr2a.models.sampling_config:SamplingConfig"),

@@ -32,7 +32,7 @@ MODELS = {"default": (), **{f"model={kind}": (f"model={kind}",) for kind in BASE
 
 @pytest.fixture(scope="module")
 def planners():
-    """Each planner's LightningModule, built from the default configs (whose state_dict a checkpoint holds)."""
+    """Each planner's LightningModule from the default configs (whose state_dict a checkpoint holds)."""
     torch.manual_seed(0)
     return {name: planner_module(composed(*overrides)) for name, overrides in MODELS.items()}
 

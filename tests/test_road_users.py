@@ -18,32 +18,31 @@ import flowr2a.world.generator as generator
 from flowr2a.data.pipeline import job_from_config, store_configs, store_fingerprint
 from flowr2a.fingerprint import canonical
 from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
-from flowr2a.world.config import BoxSize, RoadUserConfig, WorldConfig
+from flowr2a.world.config import LATER_MAP_KEYS, BoxSize, RoadUserConfig, WorldConfig
 
 # Seed 3, train split, logs 0..16: every scene type and every kind of road user (the first cones: log 16).
 PINNED_LOGS = range(17)
-# The digest of each log's draws (below), made with the inline constants, before world.road_users.
+# The digest of each log's draws (below), made with the inline constants, before world.road_users and the
+# later world.map keys (the code of aa4959a).
 DRAW_DIGESTS = (
-    "049226d1e0bd0db4", "fa363a1bb68cb506", "ac72d3c497fc7bbb", "7a2b485f57c198b3", "a8477e8208fcc04f",
-    "e02fc5a2737f0abd", "4598bfe0ca84ad65", "17c055f4dbc4689c", "37314c148e8ef606", "b701e9c904e23dd3",
-    "042121ba1a101f38", "32f74724ccb6b0df", "8bb1fab0b99bcfff", "0bd5a206433f691d", "acdf1b091661a131",
-    "b3eec4c73380a175", "260e72d6fee24612",
+    "6634658bd2a19d7e", "23dba3d42bae0ab9", "6bf9bf2a7995556d", "d4063925ed35495d", "8911a1a12396fe01",
+    "07731917820fd370", "7b366a7e0d5dc0e0", "93676d1d6e437e6f", "f21c0b2bf1bf8da1", "cda9a8cc8eb6ce5c",
+    "36f35361201643cd", "11ddc903c6f47438", "099d192f039d812f", "e09be88b3d6d2dda", "988c7014c375114f",
+    "728f69678bb38f29", "ae02a69db0b511b6",
 )  # fmt: skip
 
 
 def rounded(value):
-    """Numbers to 1e-6 (a draw's bounds include lane lengths, whose last bits may differ between CPUs'
-    trigonometry), arrays as lists: a JSON-able form of a draw."""
+    """Numbers as floats to 1e-6 (a draw's bounds include lane lengths, whose last bits may differ between
+    CPUs' trigonometry), arrays as lists: a JSON-able form of a draw."""
     if isinstance(value, np.ndarray):
         return rounded(value.tolist())
     if isinstance(value, (list, tuple)):
         return [rounded(v) for v in value]
     if isinstance(value, dict):
         return {k: rounded(v) for k, v in value.items()}
-    if isinstance(value, (float, np.floating)):
-        return round(float(value), 6)
-    if isinstance(value, np.integer):
-        return int(value)
+    if isinstance(value, (int, float, np.number)) and not isinstance(value, bool):
+        return round(float(value), 6)  # rng.uniform(-500, 500) and rng.uniform(-500.0, 500.0) draw alike
     return value
 
 
@@ -135,7 +134,9 @@ def test_the_training_and_run_fingerprints_take_road_users_only_off_their_defaul
 def test_the_store_fingerprint_takes_road_users_only_off_their_default():
     job, vocab = job_from_config(composed())
     world = canonical(store_configs(job, vocab)["world"])
-    assert world == {k: v for k, v in canonical(job.world).items() if k != "road_users"}  # as before the node
+    before = {k: v for k, v in canonical(job.world).items() if k != "road_users"}  # as before the node
+    before["map"] = {k: v for k, v in before["map"].items() if k not in LATER_MAP_KEYS}  # and the map keys
+    assert world == before
     changed, _ = job_from_config(composed("world.road_users.bicycle_speed_limit=[3.0,7.0]"))
     assert "road_users" in canonical(store_configs(changed, vocab)["world"])
     assert store_fingerprint(changed, vocab) != store_fingerprint(job, vocab)
@@ -166,3 +167,36 @@ def test_ranges_that_may_be_negative_are_accepted():
     assert users.static_lateral_offset == (-1.0, -0.2)
     with pytest.raises(ValueError, match=r"world.road_users.jaywalker_start_time=\[2.0, 1.0\] must be"):
         RoadUserConfig(jaywalker_start_time=(2.0, 1.0))
+
+
+# --- the layout's placement and road shape ranges, later keys of world.map ------------------------------
+def without_later_map_keys(cfg):
+    """The composed config as it was before the LATER_MAP_KEYS of world.map existed."""
+    with open_dict(cfg):
+        for key in LATER_MAP_KEYS:
+            del cfg.world.map[key]
+    return cfg
+
+
+def test_the_fingerprints_take_the_later_map_keys_only_off_their_default():
+    default = composed()
+    assert run_fingerprint(default) == run_fingerprint(without_later_map_keys(composed()))
+    assert training_fingerprint(default) == training_fingerprint(without_later_map_keys(composed()))
+    job, vocab = job_from_config(default)
+    stored_map = canonical(store_configs(job, vocab)["world"])["map"]
+    assert stored_map == {k: v for k, v in canonical(job.world.map).items() if k not in LATER_MAP_KEYS}
+    for override in ("world.map.placement_offset=[-100.0,100.0]", "world.map.curve_lead_in=[20.0,90.0]"):
+        changed = composed(override)
+        assert training_fingerprint(changed) != training_fingerprint(default), override
+        changed_job, _ = job_from_config(changed)
+        assert store_fingerprint(changed_job, vocab) != store_fingerprint(job, vocab), override
+
+
+def test_the_placement_ranges_place_the_layout():
+    """A layout drawn in a smaller square lies in it: the offset range is what generate_log reads."""
+    world = WorldConfig.from_dict({"map": {"placement_offset": [-1.0, 1.0], "placement_heading": [0.0, 0.0]}})
+    far = WorldConfig.from_dict({"map": {"placement_offset": [400.0, 500.0]}})
+    near_scene = generator.generate_log(world, 0, "train", 0)[0]
+    far_scene = generator.generate_log(far, 0, "train", 0)[0]
+    assert np.abs(near_scene.road_map.polygon_vertices).max() < 400.0
+    assert np.abs(far_scene.road_map.polygon_vertices).min() > 100.0

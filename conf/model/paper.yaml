@@ -3,7 +3,7 @@
 # Sizes that must agree between parts (decoder d_cond / d_context / num_waypoints, selector d_context / d_bev /
 # num_waypoints / BEV extent, perception input shapes and poses) are derived from the reward encoder, the
 # perception and conf/features.
-kind: flowr2a  # the planner (flowr2a.training.planners): flowr2a | transfuser | hydra_mdp | diffusiondrive | ipad
+kind: flowr2a  # the planner (its entry in flowr2a.planners): flowr2a | transfuser | hydra_mdp | diffusiondrive | ipad
 perception:
   bev_classes: 7
   stage_channels:

@@ -16,6 +16,10 @@ map:
   unsignalised_probability: 0.15
   crosswalk_width: 3.0
   sidewalk_offset: 2.0
+  curve_lead_in: [40.0, 90.0]  # m of straight road before a curve begins
+  crossing_position: [60.0, 160.0]  # m along a road of its two mid-block crossings
+  placement_heading: [-3.141592653589793, 3.141592653589793]  # rad: the layout's rotation in the global frame
+  placement_offset: [-500.0, 500.0]  # m, each axis: where the layout lies
 
 lights:
   green: [6.0, 14.0]

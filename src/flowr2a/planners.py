@@ -77,7 +77,7 @@ REGISTRY = {
                      inference_keys=("inference_weights",)),  # its aggregation weights
         PlannerEntry("diffusiondrive", "diffusiondrive", "DiffusionDrive", "20",
                      "flowr2a.models.diffusiondrive.DiffusionDrive",
-                     inference_keys=("inference_noise_timestep", "inference_timesteps")),  # truncated diffusion
+                     inference_keys=("inference_noise_timestep", "inference_timesteps")),  # its truncation
         PlannerEntry("ipad", "ipad", "iPad", "64", "flowr2a.models.ipad.IPad"),
     )
 }  # fmt: skip

@@ -119,7 +119,7 @@ def labeled_splits(data: DenseRewardDataModule):
 
 
 def load_trained(kind: str, checkpoint: Path, cfg: DictConfig):
-    """A trained `kind` module with this config's inference knobs (a baseline's `model.inference_*`) applied."""
+    """A trained `kind` module with this config's inference knobs (a baseline's `model.inference_*`)."""
     module = load_planner(kind, checkpoint)
     module.apply_inference_knobs(plain(cfg, "model"))
     return module

@@ -9,8 +9,8 @@ import numpy as np
 from flowr2a.data.label_schema import BINARY, TERNARY, bits_at, decode, unpack_ego_area
 from flowr2a.data.pair_draws import inverse_density_weights
 from flowr2a.data.store import SplitStore
+from flowr2a.sim.result import HARD_CONSTRAINTS
 
-HARD_CONSTRAINTS = ("nc", "dac", "ddc", "tlc", "ttc")  # the multiplicative gates of EPDMS
 DISTRIBUTION_METRICS = ("nc", "dac", "ddc", "tlc", "ttc", "lk", "hc", "ep", "ep_safe", "pdms", "pdm_score")
 
 

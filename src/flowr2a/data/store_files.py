@@ -1,6 +1,6 @@
 """File-level safety of the store: deterministic archives, checksums and verification, written atomically
-(`flowr2a.file_io`). Archives are written with a fixed zip timestamp so that equal content gives equal bytes (a
-resumed labeling run is compared byte for byte).
+(`flowr2a.file_io`). Archives are written with a fixed zip timestamp so that equal content gives equal
+bytes (a resumed labeling run is compared byte for byte).
 """
 
 from __future__ import annotations

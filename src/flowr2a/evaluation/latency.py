@@ -39,7 +39,9 @@ def latency_breakdown(model: Planner, batch: dict[str, torch.Tensor], sampling: 
     return out
 
 
-def median_latency_ms(model: Planner, scenes: list[dict[str, torch.Tensor]], sampling: SamplingConfig) -> dict:
+def median_latency_ms(
+    model: Planner, scenes: list[dict[str, torch.Tensor]], sampling: SamplingConfig
+) -> dict:
     """`latency/<component>_ms`: medians over one-scene batches, after one warm-up call."""
     model.eval()
     latency_breakdown(model, scenes[0], sampling)

@@ -210,7 +210,8 @@ class HydraMDP(BaselinePlanner):
             target = (label == 1.0).float() if name in TERNARY else label  # 0.5 -> 0 (GTRS)
             out[name] = F.binary_cross_entropy_with_logits(logits[name], target)
         poses = self.vocabulary if entries is None else self.vocabulary[entries]
-        target = imitation_target(poses, batch["target/human_poses"].float(), cfg.imitation_temperature)  # (B, V')
+        human = batch["target/human_poses"].float()  # (B, 8, 3)
+        target = imitation_target(poses, human, cfg.imitation_temperature)  # (B, V')
         out[IMITATION] = -(target * logits[IMITATION].log_softmax(dim=-1)).sum(-1).mean()
         out["total"] = cfg.imitation_weight * out[IMITATION] + sum(
             w * out[k] for k, w in cfg.score_heads.items()

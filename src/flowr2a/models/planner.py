@@ -1,5 +1,5 @@
-"""The planner contract: what the evaluation, the latency breakdown, stage 2 and the reports ask of a planner's
-plain-torch model (FlowR2A and every baseline in `flowr2a.models`), whatever it does inside.
+"""The planner contract: what the evaluation, the latency breakdown, stage 2 and the reports ask of a
+planner's plain-torch model (FlowR2A and every baseline in `flowr2a.models`), whatever it does inside.
 
 A planner perceives a batch once (`encode_scene`), proposes N trajectories with one score each
 (`propose`; the selected plan is the highest-scored proposal, as NAVSIM evaluates a submission) and names the

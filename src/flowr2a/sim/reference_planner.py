@@ -176,7 +176,6 @@ def planned_log(
 ) -> list[Scene]:
     """The scenes of one log with their reference plans (what NAVSIM's metric caching adds before scoring),
     planned by `world.reference_planner` with the job's `scorer` config."""
-    return [
-        dataclasses.replace(scene, reference_trajectory=plan_reference(scene, world.reference_planner, scorer))
-        for scene in generate_log(world, seed, split, log_index)
-    ]
+    scenes = generate_log(world, seed, split, log_index)
+    plans = [plan_reference(scene, world.reference_planner, scorer) for scene in scenes]  # (40, 3) each
+    return [dataclasses.replace(scene, reference_trajectory=plan) for scene, plan in zip(scenes, plans)]

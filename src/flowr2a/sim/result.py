@@ -6,6 +6,9 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+# The hard constraints: the safety and rule checks a good plan must pass (score 1), which every statistics
+# of the world and the data counts violations of (EPDMS multiplies by the first four and weights TTC).
+HARD_CONSTRAINTS = ("nc", "dac", "ddc", "tlc", "ttc")
 # Scalar metrics, each (P,). Names follow NAVSIM's sub-scores.
 SCALAR_METRICS = (
     "nc",  # no at-fault collision {0, 0.5, 1}

@@ -13,11 +13,9 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.cluster.hierarchy import fcluster, linkage
 
-from flowr2a.sim.result import ScoreResult
+from flowr2a.sim.result import HARD_CONSTRAINTS, ScoreResult
 from flowr2a.world.geometry import Path
 from flowr2a.world.scene import Scene
-
-HARD = ("nc", "dac", "ddc", "tlc", "ttc")
 
 
 @dataclass(frozen=True)
@@ -82,12 +80,12 @@ def scene_record(
     steps = first_violation_steps(generic)
     progress_rank = np.argsort(np.argsort(generic.progress)) / max(1, len(generic.progress) - 1)
     hard_fail = np.zeros(len(generic.progress), dtype=bool)
-    for name in HARD:
+    for name in HARD_CONSTRAINTS:
         hard_fail |= getattr(generic, name) < 1.0
     return {
         "token": scene.token,
         "scene_type": scene.scene_type,
-        **{f"fail_{name}": float((getattr(generic, name) < 1.0).mean()) for name in HARD},
+        **{f"fail_{name}": float((getattr(generic, name) < 1.0).mean()) for name in HARD_CONSTRAINTS},
         "fail_any_hard": float(hard_fail.mean()),
         "steps": steps,
         "modes": count_modes(trajectories, generic.epdms, cfg),
@@ -95,7 +93,7 @@ def scene_record(
         "good_share": float((generic.epdms >= cfg.good_threshold).mean()),
         "progress_rank": progress_rank,
         "hard_fail": hard_fail,
-        **{f"human_fail_{name}": float(getattr(human, name)[0] < 1.0) for name in (*HARD, "lk")},
+        **{f"human_fail_{name}": float(getattr(human, name)[0] < 1.0) for name in (*HARD_CONSTRAINTS, "lk")},
         "human_pdms": float(human.pdms[0]),
         "human_epdms": float(human.epdms[0]),
         "cv_pdms": float(constant.pdms[0]),

@@ -1,7 +1,8 @@
-"""The one LightningModule of every baseline planner (Transfuser, Hydra-MDP, DiffusionDrive, iPad): the planners'
-base (`PlannerModule`: steps, logging, AdamW + warm-up-cosine from `optim`, the data module's data) around
-the baseline's plain-torch model (`flowr2a.models.<name>`, a `BaselinePlanner` named by its registry entry),
-with the same perception losses as FlowR2A (`losses.perception`) plus the model's own planner losses.
+"""The one LightningModule of every baseline planner (Transfuser, Hydra-MDP, DiffusionDrive, iPad): the
+planners' base (`PlannerModule`: steps, logging, AdamW + warm-up-cosine from `optim`, the data module's
+data) around the baseline's plain-torch model (`flowr2a.models.<name>`, a `BaselinePlanner` named by its
+registry entry), with the same perception losses as FlowR2A (`losses.perception`) plus the model's own
+planner losses.
 
 A baseline has one training stage: it trains for `epochs` (= stages.stage1_epochs) and `total_epochs` is
 what the Trainer's max_epochs must be; FlowR2A's stage 2 does not apply. What a model needs from the data
@@ -72,7 +73,8 @@ class BaselineModule(PlannerModule):
     def setup(self, stage: str) -> None:
         if stage == "fit" and getattr(self.trainer, "datamodule", None) is None:
             raise RuntimeError(
-                f"{type(self).__name__} ({self.kind}) reads its data from trainer.datamodule: fit with datamodule="
+                f"{type(self).__name__} ({self.kind}) reads its data from trainer.datamodule: "
+                "fit with datamodule="
             )
         super().setup(stage)
 

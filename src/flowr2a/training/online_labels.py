@@ -57,7 +57,7 @@ def label_online(
 @dataclass(frozen=True)
 class OnlineLabeler:
     """What labeling a batch online needs from the data, handed to every planner module the same way
-    (`PlannerModule.attach_data`): the split's scenes by index, the evaluation's scorer and the scoring pool."""
+    (`PlannerModule.attach_data`): the split's scenes by index, the evaluation's scorer, the scoring pool."""
 
     scenes: Callable[[str, Tensor], list[Scene]]  # (split, scene_index (B,)) -> the batch's scenes
     scorer: ScorerConfig

@@ -1,5 +1,5 @@
-"""Building and checking the planner of a config, by `model.kind` through the registry
-(`flowr2a.planners`): its LightningModule from the resolved config, and the refusal of knobs it does not read."""
+"""Building and checking the planner of a config, by `model.kind` through the registry (`flowr2a.planners`):
+its LightningModule from the resolved config, and the refusal of knobs it does not read."""
 
 from __future__ import annotations
 

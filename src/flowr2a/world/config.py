@@ -7,6 +7,7 @@ they are, and how logs are cut into scenes.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass, field
 
 from flowr2a.config_utils import from_dict
@@ -35,6 +36,12 @@ class MapConfig:
     unsignalised_probability: float = 0.15
     crosswalk_width: float = 3.0
     sidewalk_offset: float = 2.0  # m beyond the road edge where pedestrians walk
+    curve_lead_in: tuple[float, float] = (40.0, 90.0)  # m of straight road before a curve begins
+    crossing_position: tuple[float, float] = (60.0, 160.0)  # m along a road of its two mid-block crossings
+    # Where a layout lies in the global frame: its rotation (rad) and its offset (m, each axis), so that no
+    # planner can read the scene type from absolute coordinates.
+    placement_heading: tuple[float, float] = (-math.pi, math.pi)
+    placement_offset: tuple[float, float] = (-500.0, 500.0)
 
 
 @dataclass(frozen=True)
@@ -243,19 +250,32 @@ class WorldConfig:
         return from_dict(cls, data, "world")
 
 
+# `world.map` keys that came after stores and runs were made (inline constants then), as `road_users` did.
+LATER_MAP_KEYS = ("curve_lead_in", "crossing_position", "placement_heading", "placement_offset")
+
+
 def legacy_fingerprint_form(world: WorldConfig | dict) -> dict:
-    """The world as the data-store and training fingerprints take it: its nodes, without `road_users` while
-    that is the default. The node came after stores and runs were made, and its default is what they were
-    made with (inline constants then), so at the default their fingerprints stay; any other value enters
-    them. `world` is a WorldConfig (the store) or the plain resolved `world` node (the training knobs)."""
+    """The world as the data-store and training fingerprints take it: its nodes, without `road_users` and
+    the LATER_MAP_KEYS of `map` while they hold their defaults. They came after stores and runs were made,
+    and their defaults are what those were made with (inline constants then), so at the defaults their
+    fingerprints stay; any other value enters them. `world` is a WorldConfig (the store) or the plain
+    resolved `world` node (the training knobs)."""
     if isinstance(world, WorldConfig):
         nodes = {f.name: getattr(world, f.name) for f in dataclasses.fields(world)}
-        at_default = world.road_users == RoadUserConfig()
+        users, map_cfg = world.road_users, world.map
+        map_node = {f.name: getattr(map_cfg, f.name) for f in dataclasses.fields(map_cfg)}
     else:
         nodes = dict(world)
-        at_default = "road_users" in nodes and (
-            from_dict(RoadUserConfig, nodes["road_users"], "world.road_users") == RoadUserConfig()
-        )
-    if at_default:
+        users = nodes.get("road_users")
+        users = None if users is None else from_dict(RoadUserConfig, users, "world.road_users")
+        map_cfg = from_dict(MapConfig, nodes.get("map"), "world.map")
+        map_node = dict(nodes.get("map") or {})
+    if users == RoadUserConfig():
         del nodes["road_users"]
+    if "map" in nodes:
+        nodes["map"] = {
+            key: value
+            for key, value in map_node.items()
+            if key not in LATER_MAP_KEYS or getattr(map_cfg, key) != getattr(MapConfig(), key)
+        }
     return nodes

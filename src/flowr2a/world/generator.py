@@ -118,7 +118,7 @@ def generate_log(cfg: WorldConfig, seed: int, split: str, log_index: int) -> lis
     rng = log_rng(seed, split, log_index)
     scene_type = choose_scene_type(cfg, rng)
     layout = build_layout(scene_type, cfg.map, rng).transform(
-        rng.uniform(-np.pi, np.pi), rng.uniform(-500, 500, 2)
+        rng.uniform(*cfg.map.placement_heading), rng.uniform(*cfg.map.placement_offset, 2)
     )
     route_blocks, chain = ego_route(layout, rng)
     ego, behaviour, _ = make_ego(layout, chain, cfg, rng)

@@ -142,7 +142,7 @@ def _road_divider(cfg: MapConfig, rng: np.random.Generator, curved: bool) -> np.
         return resample(np.array([[-100.0, 0.0], [cfg.road_length - 100.0, 0.0]]), 1.0)
     radius = rng.uniform(*cfg.curve_radius)
     angle = np.deg2rad(rng.uniform(*cfg.curve_angle_deg)) * rng.choice([-1.0, 1.0])
-    lead_in = rng.uniform(40.0, 90.0)
+    lead_in = rng.uniform(*cfg.curve_lead_in)
     theta = np.linspace(0.0, angle, max(8, int(abs(angle) * radius)))
     arc = np.stack([radius * np.sin(np.abs(theta)), np.sign(angle) * radius * (1 - np.cos(theta))], axis=1)
     arc[:, 0] += lead_in
@@ -163,7 +163,7 @@ def build_road(cfg: MapConfig, rng: np.random.Generator, curved: bool) -> MapLay
     lanes = {lane.id: lane for lane in fwd + back}
     crossings = []
     for _ in range(2):  # mid-block crossing lines for jaywalkers
-        s = rng.uniform(60.0, 160.0)
+        s = rng.uniform(*cfg.crossing_position)
         i = int(np.clip(s + 100.0, 0, len(divider) - 2))
         tangent = divider[i + 1] - divider[i]
         normal = np.array([-tangent[1], tangent[0]]) / np.linalg.norm(tangent)
