@@ -28,9 +28,8 @@ from flowr2a.data.vocabulary import (
     held_out_trajectories,
     source_world,
 )
-from flowr2a.data.vocabulary_file import save_vocabulary
-from flowr2a.fingerprint import fingerprint
-from flowr2a.world.config import WorldConfig, legacy_fingerprint_form
+from flowr2a.data.vocabulary_file import save_vocabulary, vocabulary_fingerprint
+from flowr2a.world.config import WorldConfig
 
 RESULT_FILES = ("vocabulary.npy", "vocabulary.json", "vocabulary.png", "coverage.json", "README.md")
 
@@ -177,7 +176,7 @@ def run(cfg: DictConfig, command: str) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     configs = {"world": world, "vocab": vocab_cfg}
     readable = {name: dataclasses.asdict(c) for name, c in configs.items()}
-    config_fingerprint = fingerprint(world=legacy_fingerprint_form(world), vocab=vocab_cfg)
+    config_fingerprint = vocabulary_fingerprint(world, vocab_cfg)
     save_vocabulary(out / "vocabulary.npy", vocab, config_fingerprint, config=readable)
     report = {
         "command": command,

@@ -54,11 +54,15 @@ def measure(args: dict) -> dict:
     """ms per unseen scene for each P (median over scenes, best of `repeats` passes), peak traced MiB."""
     from flowr2a.sim import scorer
     from flowr2a.world.config import WorldConfig
-    from flowr2a.world.generator import generate_log
+
+    try:
+        from flowr2a.sim.reference_planner import planned_log
+    except ImportError:  # a baseline tree from before issue 14: its generate_log plans the reference itself
+        from flowr2a.world.generator import generate_log as planned_log
 
     if hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
-    scenes = [generate_log(WorldConfig(), args["seed"], "bench", i)[0] for i in range(args["scenes"])]
+    scenes = [planned_log(WorldConfig(), args["seed"], "bench", i)[0] for i in range(args["scenes"])]
     forget = getattr(scorer, "clear_cache", lambda: None)  # trees with a per-scene cache: a first call
     out = {}
     for count in args["trajectories"]:

@@ -145,6 +145,11 @@ def _menu_item(driver, name: str, timeout_s: float = 15.0):
     raise AssertionError(f"the Columns menu never showed {name!r}")
 
 
+def mlflow_ui(uri: str, port: int) -> list[str]:
+    """The command serving MLflow's UI for the store at `uri` on localhost:`port`."""
+    return ["mlflow", "ui", "--backend-store-uri", uri, "--host", "127.0.0.1", "--port", str(port)]
+
+
 def screenshot_mlflow_runs(uri: str, experiment: str, columns: list[str], sort: str, out: Path) -> None:
     """A screenshot of an MLflow experiment's runs table with `columns` shown, sorted by the metric `sort`
     (how reports/browse/mlflow_table4_study.png was made from the committed evidence)."""
@@ -154,8 +159,7 @@ def screenshot_mlflow_runs(uri: str, experiment: str, columns: list[str], sort: 
 
     experiment_id = MlflowClient(uri).get_experiment_by_name(experiment).experiment_id
     port, order = free_port(), urllib.parse.quote(f"metrics.`{sort}`")
-    command = ["mlflow", "ui", "--backend-store-uri", uri, "--host", "127.0.0.1", "--port", str(port)]
-    with serving(command, port, out.with_suffix(".log")) as url, chromium(1800, 900) as driver:
+    with serving(mlflow_ui(uri, port), port, out.with_suffix(".log")) as url, chromium(1800, 900) as driver:
         page_showing(driver, f"{url}/#/experiments/{experiment_id}/runs?orderByKey={order}&orderByAsc=false",
                      ["matching runs"])  # fmt: skip
         mlflow_show_columns(driver, columns)

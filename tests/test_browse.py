@@ -12,7 +12,15 @@ from pathlib import Path
 
 import pytest
 import yaml
-from browser import chromium, free_port, missing_browser, mlflow_show_columns, page_showing, serving
+from browser import (
+    chromium,
+    free_port,
+    missing_browser,
+    mlflow_show_columns,
+    mlflow_ui,
+    page_showing,
+    serving,
+)
 from conftest import ROOT, TINY_GRID, TINY_RUN, TINY_SINGLE, copy_run_store, run_script
 
 from flowr2a.tracking.run_store import RunStore
@@ -72,17 +80,8 @@ def test_mlflow_ui_lists_the_grid_with_a_metric_column_and_the_search(browsed, t
     table4 = client.get_experiment_by_name("table4").experiment_id
     search = client.get_experiment_by_name(f"search_{SEARCH}").experiment_id
     port = free_port()
-    command = [
-        "mlflow",
-        "ui",
-        "--backend-store-uri",
-        default_uri(root),
-        "--host",
-        "127.0.0.1",
-        "--port",
-        str(port),
-    ]
-    with serving(command, port, tmp_path / "mlflow_ui.log") as url, chromium() as driver:
+    ui = mlflow_ui(default_uri(root), port)
+    with serving(ui, port, tmp_path / "mlflow_ui.log") as url, chromium() as driver:
         names = [f"{cell} seed=0 {record['run_id'][-8:]}" for cell, record in grid.items()]
         page_showing(driver, f"{url}/#/experiments/{table4}/runs", names)
         shown = mlflow_show_columns(driver, ["selected_all/pdms", "selected_all/ep", "training.reward.name"])

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import importlib
 import typing
 from dataclasses import dataclass
 from pathlib import Path
@@ -19,7 +18,7 @@ import pytest
 from conftest import composed
 from omegaconf import OmegaConf
 
-from flowr2a.planners import REGISTRY
+from flowr2a.planners import REGISTRY, imported
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -37,8 +36,7 @@ class Group:
 
     @property
     def cls(self) -> type:
-        module, name = self.config.split(":")
-        return getattr(importlib.import_module(module), name)
+        return imported(self.config.replace(":", "."))
 
 
 # conf/model/default.yaml's reward encoder is the small CPU one; RewardEncoderConfig() keeps the reference

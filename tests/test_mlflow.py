@@ -186,6 +186,22 @@ def test_an_export_mirrors_every_status_and_a_second_one_duplicates_nothing(tiny
     assert "5 unchanged, 1 created" not in capsys.readouterr().out and len(mlflow_runs(root)) == 6
 
 
+def test_a_run_that_dies_after_its_export_shows_failed_at_the_next(tiny_run, tmp_path, capsys):
+    """Its record does not change when its process dies: the export still sees that it is dead."""
+    root = copy_run_store(tiny_run.runs, tmp_path / "runs")
+    (done,) = RunStore(root).records
+    worker = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(600)"])
+    live = {"status": "running", "metrics": None, "ended": None, "heartbeat": utc_now()}
+    running = with_status(root, done, "running", **live, host=socket.gethostname(), pid=worker.pid)
+    runs.main(["mlflow", "--root", str(root)])
+    assert mlflow_runs(root)[running].info.status == "RUNNING"
+    worker.kill()
+    worker.wait()
+    runs.main(["mlflow", "--root", str(root)])
+    assert "1 updated" in capsys.readouterr().out
+    assert mlflow_runs(root)[running].info.status == "FAILED"
+
+
 def test_bad_runs_commands_and_loggers_are_refused_by_name(tmp_path, capsys):
     with pytest.raises(SystemExit, match=r"--root .*nowhere is not a folder"):
         runs.main(["mlflow", "--root", str(tmp_path / "nowhere")])

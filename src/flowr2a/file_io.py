@@ -50,3 +50,9 @@ def write_atomically(path: Path, write: Callable[[object], None]) -> None:
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
+
+
+def sqlite_file(url: str) -> Path | None:
+    """The database file of a `sqlite:///` URL (MLflow's or Optuna's store; its query string dropped), None
+    for any other URL."""
+    return Path(url.removeprefix("sqlite:///").partition("?")[0]) if url.startswith("sqlite:///") else None

@@ -15,6 +15,8 @@ from __future__ import annotations
 import importlib
 from dataclasses import dataclass
 
+BASELINE_MODULE = "flowr2a.training.baseline_module.BaselineModule"  # every baseline's (it takes a `kind`)
+
 
 @dataclass(frozen=True)
 class PlannerEntry:
@@ -23,7 +25,7 @@ class PlannerEntry:
     display_name: str  # in results tables, reports and figures
     proposals: str  # how many proposals it chooses among, as Table 1 labels it
     model: str  # import path of its plain-torch model class
-    module: str = "flowr2a.training.baseline_module.BaselineModule"  # and of its LightningModule class
+    module: str = BASELINE_MODULE  # and of its LightningModule class
     # `model.*` keys read at inference only: re-evaluated on a trained checkpoint, not part of the training
     # fingerprint (`flowr2a.tracking.knobs`), set on a loaded module by `apply_inference_knobs`.
     inference_keys: tuple[str, ...] = ()

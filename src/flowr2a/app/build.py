@@ -78,7 +78,8 @@ def build(cfg: DictConfig, overrides: list[str] = ()):
     return job, planner_module(cfg), data, sampling, evaluation
 
 
-LOGGERS = {"csv": None, "tensorboard": "tensorboard", "mlflow": "mlflow"}  # kind -> module it needs
+# kind -> (the module it needs, the extra of pyproject.toml that installs it)
+LOGGERS = {"csv": (None, None), "tensorboard": ("tensorboard", "tensorboard"), "mlflow": ("mlflow", "ui")}
 
 
 def check_logger(cfg: DictConfig) -> None:
@@ -86,9 +87,9 @@ def check_logger(cfg: DictConfig) -> None:
     kind = cfg.logger.get("kind")
     if kind not in LOGGERS:
         raise ValueError(f"logger.kind={kind!r}; allowed: {', '.join(map(repr, LOGGERS))}")
-    if LOGGERS[kind] and importlib.util.find_spec(LOGGERS[kind]) is None:
-        extra = "ui" if kind == "mlflow" else kind
-        raise ValueError(f'logger={kind} needs {LOGGERS[kind]}: pip install -e ".[{extra}]"')
+    module, extra = LOGGERS[kind]
+    if module and importlib.util.find_spec(module) is None:
+        raise ValueError(f'logger={kind} needs {module}: pip install -e ".[{extra}]"')
 
 
 def logger_for(cfg: DictConfig, run_dir: Path):

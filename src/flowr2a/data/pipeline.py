@@ -35,7 +35,7 @@ from flowr2a.data.store import (
 )
 from flowr2a.data.store_files import StoreError, read_json
 from flowr2a.data.vocabulary import VocabConfig, build_vocabulary
-from flowr2a.data.vocabulary_file import load_vocabulary, save_vocabulary
+from flowr2a.data.vocabulary_file import load_vocabulary, save_vocabulary, vocabulary_fingerprint
 from flowr2a.file_io import exclusive, sha256_of
 from flowr2a.fingerprint import canonical, fingerprint
 from flowr2a.sim.config import ScorerConfig
@@ -113,7 +113,7 @@ def ensure_vocabulary(path: Path, job: LabelJob, vocab_cfg: VocabConfig) -> np.n
     target = path / "vocabulary.npy"
     with exclusive(path / "store.lock"):
         if not target.exists():
-            vocab_fp = fingerprint(world=legacy_fingerprint_form(job.world), vocab=vocab_cfg)
+            vocab_fp = vocabulary_fingerprint(job.world, vocab_cfg)
             save_vocabulary(target, build_vocabulary(job.world, vocab_cfg), vocab_fp)
     return load_vocabulary(target, expected_size=vocab_cfg.size)
 

@@ -13,8 +13,15 @@ from pathlib import Path
 
 import numpy as np
 
-from flowr2a.data.vocabulary import NUM_POSES, gtrs_view
+from flowr2a.data.vocabulary import NUM_POSES, VocabConfig, gtrs_view
 from flowr2a.file_io import write_atomically
+from flowr2a.fingerprint import fingerprint
+from flowr2a.world.config import WorldConfig, legacy_fingerprint_form
+
+
+def vocabulary_fingerprint(world: WorldConfig, vocab: VocabConfig) -> str:
+    """What a vocabulary file is made from: the world (as stores fingerprint it) and the vocabulary config."""
+    return fingerprint(world=legacy_fingerprint_form(world), vocab=vocab)
 
 
 def sidecar_path(path: str | Path) -> Path:

@@ -263,9 +263,8 @@ class DiffusionDrive(BaselinePlanner):
             self.set_anchors(torch.from_numpy(anchors).to(self.anchors.device))
 
     def apply_inference_knobs(self, model: dict) -> None:
-        knobs = {k: model[k] for k in ("inference_noise_timestep", "inference_timesteps") if k in model}
-        if knobs:
-            self.set_inference_steps(**knobs)
+        if model:  # its registry entry's keys: inference_noise_timestep, inference_timesteps
+            self.set_inference_steps(**model)
 
     def planner_losses(self, features, batch, split, online) -> dict[str, Tensor]:
         """The winner-takes-all L1 + focal classification loss, summed over the cascade."""

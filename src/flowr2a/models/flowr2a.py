@@ -197,14 +197,17 @@ class FlowR2A(nn.Module):
         sampling: SamplingConfig,
         generator: torch.Generator | None = None,
         requested: Mapping[str, float | Tensor] | None = None,
+        step=lambda name, fn: fn(),
     ) -> Tensor:
         """N proposals (B, N, 8, 3) from the anchor under reward guidance, each with its own r_high, t_init
-        (`requested`: see `guided_rewards`)."""
+        (`requested`: see `guided_rewards`); `step(name, fn)` runs the reward encoder and the denoising
+        (`timed_plan` times them)."""
         target_score, t_init = sampling.draw_controls(features.anchor.shape[0], generator)  # (B, N) each
-        conditions = self.guidance_conditions(
-            target_score.to(features.anchor.device), sampling.guided_rewards, requested
+        target_score = target_score.to(features.anchor.device)
+        conditions = step(
+            "reward_encoder", lambda: self.guidance_conditions(target_score, sampling.guided_rewards, requested)
         )
-        return self.denoise(features, conditions, t_init, sampling, generator)
+        return step("denoising", lambda: self.denoise(features, conditions, t_init, sampling, generator))
 
     @torch.no_grad()
     def propose(
@@ -221,7 +224,5 @@ class FlowR2A(nn.Module):
     def timed_plan(self, batch: dict[str, Tensor], sampling: SamplingConfig, step) -> None:
         """The steps of `propose` from the batch, one `step(name, fn)` per LATENCY_STEPS entry."""
         features = step("perception", lambda: self.encode_scene(batch))
-        target, t_init = sampling.draw_controls(features.anchor.shape[0])  # (B, N) each
-        conditions = step("reward_encoder", lambda: self.guidance_conditions(target, sampling.guided_rewards))
-        proposals = step("denoising", lambda: self.denoise(features, conditions, t_init, sampling))
+        proposals = self.sample_proposals(features, sampling, step=step)  # reward encoder, denoising
         step("selector", lambda: self.selection_scores(features, proposals, sampling.score_weights))

@@ -66,4 +66,5 @@ class BaselinePlanner(nn.Module):
         """Take what the model needs from the set-up DenseRewardDataModule `data`; `fit`: before training."""
 
     def apply_inference_knobs(self, model: dict) -> None:
-        """Take the inference-only keys of a `model` config node (its registry entry's) into the model."""
+        """Take the inference-only keys of a `model` config node into the model: only those present of its
+        registry entry's `inference_keys` (BaselineModule picks them)."""

@@ -27,7 +27,7 @@ from optuna.trial import TrialState
 from sqlalchemy import text
 
 from flowr2a.config_renames import renamed_override
-from flowr2a.file_io import exclusive
+from flowr2a.file_io import exclusive, sqlite_file
 from flowr2a.search.definition import SearchDefinition
 
 # Heartbeats and trial retries are marked experimental in Optuna; they are the documented way to recover
@@ -42,9 +42,9 @@ def default_storage(definition: SearchDefinition, root: Path) -> str:
 
 def open_storage(url: str, definition: SearchDefinition) -> RDBStorage:
     """The study's RDB storage with heartbeats, or a clear error naming the URL."""
-    if url.startswith("sqlite:///"):
+    if (database := sqlite_file(url)) is not None:
         try:
-            Path(url.removeprefix("sqlite:///")).parent.mkdir(parents=True, exist_ok=True)
+            database.parent.mkdir(parents=True, exist_ok=True)
         except OSError as error:
             raise ValueError(f"storage {url!r} cannot be opened: {error}") from error
     try:
@@ -129,9 +129,7 @@ def load_study(definition: SearchDefinition, storage: RDBStorage, stream: int = 
     study.sampler = make_sampler(definition, stream)
     names = [o.metric for o in definition.objectives]
     if study.metric_names != names:  # optuna-dashboard labels the objectives with these, not "Objective 0"
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)  # stable in use since 3.2
-            study.set_metric_names(names)
+        study.set_metric_names(names)  # experimental in Optuna: its warning is off module-wide (above)
     return study
 
 

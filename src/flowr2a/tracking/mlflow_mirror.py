@@ -29,18 +29,18 @@ import math
 import re
 import tempfile
 from collections import Counter
-from collections.abc import Iterable, Iterator
+from collections.abc import Iterator
 from pathlib import Path
 
 import pandas as pd
 from mlflow import MlflowClient
 from mlflow.entities import Metric, Param, Run, RunTag
-from mlflow.utils.validation import MAX_METRICS_PER_BATCH, MAX_PARAM_VAL_LENGTH, MAX_PARAMS_TAGS_PER_BATCH
+from mlflow.utils.validation import MAX_PARAM_VAL_LENGTH
 from omegaconf import OmegaConf
 from tqdm import tqdm
 
 from flowr2a.evaluation.evaluate import results_table
-from flowr2a.file_io import exclusive
+from flowr2a.file_io import exclusive, sqlite_file
 from flowr2a.tracking.knobs import split_knobs
 from flowr2a.tracking.run_record import RECORD_NAME, SCENE_METRICS, is_dead
 from flowr2a.tracking.run_store import MLFLOW_DIR
@@ -63,19 +63,18 @@ def default_uri(root: Path) -> str:
 def artifact_root(uri: str) -> Path | None:
     """Where a SQLite store's runs keep their artifacts: `artifacts/` beside its database file, so the
     store is one folder; None for any other store (a tracking server has its own artifact store)."""
-    if not uri.startswith("sqlite:///"):
-        return None
-    return Path(uri.removeprefix("sqlite:///").partition("?")[0]).parent / "artifacts"
+    database = sqlite_file(uri)
+    return None if database is None else database.parent / "artifacts"
 
 
 @contextlib.contextmanager
 def store_lock(uri: str) -> Iterator[None]:
     """For a SQLite store, a file lock beside its database: the steps two processes must not interleave
     (creating the tables, finding-or-creating an experiment or a record's run). A server serialises itself."""
-    if not uri.startswith("sqlite:///"):
+    database = sqlite_file(uri)
+    if database is None:
         yield
         return
-    database = Path(uri.removeprefix("sqlite:///").partition("?")[0])
     database.parent.mkdir(parents=True, exist_ok=True)
     with exclusive(database.with_name(f".{database.name}.lock")):
         yield
@@ -100,22 +99,28 @@ def milliseconds(timestamp: str | None) -> int | None:
 
 
 def record_digest(record: dict) -> str:
-    """What an export mirrors of a record: the record itself and its artifacts' sizes."""
+    """What an export mirrors of a record: the record itself (not its heartbeat, but whether its process is
+    gone: a run that died while `running` shows anew as FAILED) and its artifacts' sizes."""
     data = {k: v for k, v in record.items() if k not in ("dir", "heartbeat")}
     files = [(p.name, p.stat().st_size) for p in run_files(record)]
-    return hashlib.sha256(json.dumps([data, files], sort_keys=True, default=str).encode()).hexdigest()[:16]
+    mirrored = [data, files, bool(is_dead(record))]
+    return hashlib.sha256(json.dumps(mirrored, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def csv_logs(record: dict) -> list[Path]:
+    """The run's CSV training logs (one per Lightning logger version), oldest first."""
+    return sorted(Path(record["dir"]).glob("logs/version_*/metrics.csv"))
 
 
 def run_files(record: dict) -> list[Path]:
     folder = Path(record["dir"])
-    files = [folder / RECORD_NAME, folder / SCENE_METRICS, *sorted(folder.glob("logs/version_*/metrics.csv"))]
-    return [p for p in files if p.is_file()]
+    return [p for p in (folder / RECORD_NAME, folder / SCENE_METRICS, *csv_logs(record)) if p.is_file()]
 
 
 def csv_log(record: dict) -> pd.DataFrame | None:
     """The run's own CSV training log, one row per (epoch, step), if it has any metric (a reused model has
     none: its curves are its source run's)."""
-    logs = sorted(Path(record["dir"]).glob("logs/version_*/metrics.csv"))
+    logs = csv_logs(record)
     log = read_log(logs[-1]) if logs else None
     return log if log is not None and curve_groups(log.columns) else None
 
@@ -149,7 +154,8 @@ def final_metrics(record: dict) -> dict[str, float]:
     return metrics
 
 
-def record_tags(record: dict) -> dict[str, str]:
+def record_tags(record: dict, table: str | None) -> dict[str, str]:
+    """The run's tags; `table`, the record's results table, is its description."""
     training, git = record.get("training") or {}, record.get("git") or {}
     tags = {
         RUN_ID_TAG: record["run_id"],
@@ -172,8 +178,8 @@ def record_tags(record: dict) -> dict[str, str]:
     }
     if record.get("error"):
         tags["error"] = f"{record['error']['type']}: {record['error']['message']}"
-    if record.get("metrics"):
-        tags["mlflow.note.content"] = results_table(record["metrics"], str(record.get("planner")))
+    if table is not None:
+        tags["mlflow.note.content"] = table
     return {k: v[:MAX_TAG_CHARS] for k, v in tags.items()}
 
 
@@ -186,16 +192,13 @@ def same(shown: float | None, value: float) -> bool:
     return shown is not None and (shown == value or (math.isnan(shown) and math.isnan(value)))
 
 
-def batches(items: list, size: int) -> Iterable[list]:
-    for start in range(0, len(items), size):
-        yield items[start : start + size]
-
-
 class Mirror:
-    """Finds or creates the MLflow run of each record in the store at `uri`, and brings it up to date."""
+    """Finds or creates the MLflow run of each record in the store at `uri`, and brings it up to date.
+    `preload`: read each experiment's runs once, for an export of many records (one run's logger or end of
+    run asks for its own run by tag instead of reading the whole grid's)."""
 
-    def __init__(self, client: MlflowClient, uri: str):
-        self.client, self.uri, self.artifacts = client, uri, artifact_root(uri)
+    def __init__(self, client: MlflowClient, uri: str, preload: bool = False):
+        self.client, self.uri, self.artifacts, self.preload = client, uri, artifact_root(uri), preload
         self.experiments: dict[str, str] = {}
         self.known: dict[str, dict[str, Run]] = {}  # experiment id -> {record run id: MLflow run}
 
@@ -217,10 +220,10 @@ class Mirror:
         return self.experiments[name]
 
     def find(self, experiment_id: str, run_id: str) -> Run | None:
-        """The record's MLflow run: from the experiment's runs read once, else asked for by its tag (a live
-        logger may have created it since)."""
+        """The record's MLflow run: from the experiment's runs read once (`preload`), else asked for by its
+        tag (a live logger may have created it since)."""
         if experiment_id not in self.known:
-            runs = self.client.search_runs([experiment_id], max_results=50_000)
+            runs = self.client.search_runs([experiment_id], max_results=50_000) if self.preload else []
             self.known[experiment_id] = {
                 r.data.tags[RUN_ID_TAG]: r for r in runs if RUN_ID_TAG in r.data.tags
             }
@@ -263,8 +266,10 @@ class Mirror:
         log = csv_log(record)
         if log is not None and not run.data.tags.get(CURVES_TAG) and record["status"] != "running":
             self.replay_curves(mlflow_id, log, milliseconds(record["started"]))  # a live CSV is not whole
-        self.log_artifacts(mlflow_id, record, log)
-        self.client.log_batch(mlflow_id, tags=[RunTag(k, v) for k, v in record_tags(record).items()])
+        metrics = record.get("metrics")
+        table = results_table(metrics, str(record.get("planner"))) if metrics else None
+        self.log_artifacts(mlflow_id, record, log, table)
+        self.client.log_batch(mlflow_id, tags=[RunTag(k, v) for k, v in record_tags(record, table).items()])
         self.set_status(mlflow_id, record)
         self.client.set_tag(mlflow_id, DIGEST_TAG, digest)  # last: an export cut off before it is redone
         return "created" if created else "updated"
@@ -273,15 +278,13 @@ class Mirror:
         """Only the params the run lacks (MLflow refuses to change a logged param; a record's knobs never
         change)."""
         new = [Param(k, v) for k, v in params.items() if k not in run.data.params]
-        for batch in batches(new, MAX_PARAMS_TAGS_PER_BATCH):
-            self.client.log_batch(mlflow_id, params=batch)
+        self.client.log_batch(mlflow_id, params=new)  # MLflow splits a batch at its own limits
 
     def log_metrics(self, mlflow_id: str, run: Run, metrics: dict[str, float], timestamp: int) -> None:
         """Only values the run does not show yet (a re-export adds no point to a metric's history)."""
         shown = run.data.metrics
         new = [Metric(k, v, timestamp, 0) for k, v in metrics.items() if not same(shown.get(k), v)]
-        for batch in batches(new, MAX_METRICS_PER_BATCH):
-            self.client.log_batch(mlflow_id, metrics=batch)
+        self.client.log_batch(mlflow_id, metrics=new)
 
     def replay_curves(self, mlflow_id: str, log: pd.DataFrame, start: int) -> None:
         """The CSV log's values as metric histories, step by step (timestamps from the run's `start`): the
@@ -299,22 +302,23 @@ class Mirror:
             for step, column, value in long.itertuples(index=False)
             if (metric_name(column), int(step)) not in have
         ]
-        for batch in batches(points, MAX_METRICS_PER_BATCH):
-            self.client.log_batch(mlflow_id, metrics=batch)
+        self.client.log_batch(mlflow_id, metrics=points)
         self.client.set_tag(mlflow_id, CURVES_TAG, "csv")
 
-    def log_artifacts(self, mlflow_id: str, record: dict, log: pd.DataFrame | None) -> None:
-        """run.json, scene_metrics.npz, results.md and training_curves.png of the CSV `log` (each replaces
-        its earlier copy)."""
+    def log_artifacts(
+        self, mlflow_id: str, record: dict, log: pd.DataFrame | None, table: str | None
+    ) -> None:
+        """run.json, scene_metrics.npz, results.md (the results `table`) and training_curves.png of the CSV
+        `log` (each replaces its earlier copy)."""
         folder = Path(record["dir"])
         for path in (folder / RECORD_NAME, folder / SCENE_METRICS):
             if path.is_file():
                 self.client.log_artifact(mlflow_id, str(path))
         with tempfile.TemporaryDirectory() as scratch:
-            if record.get("metrics"):
-                table = Path(scratch) / "results.md"
-                table.write_text(results_table(record["metrics"], str(record.get("planner"))) + "\n")
-                self.client.log_artifact(mlflow_id, str(table))
+            if table is not None:
+                results = Path(scratch) / "results.md"
+                results.write_text(table + "\n")
+                self.client.log_artifact(mlflow_id, str(results))
             if log is not None:
                 picture = Path(scratch) / "training_curves.png"
                 draw_training_curves(log, run_name(record)).savefig(picture, dpi=80)
@@ -332,7 +336,7 @@ class Mirror:
 def export_records(records: list[dict], client: MlflowClient, uri: str) -> tuple[Counter, list[str]]:
     """Mirror every record (with a progress bar): counts of created / updated / unchanged runs, and one
     line per record that could not be exported (the others are exported all the same)."""
-    mirror, counts, failures = Mirror(client, uri), Counter(), []
+    mirror, counts, failures = Mirror(client, uri, preload=True), Counter(), []
     for record in tqdm(records, desc="mlflow export", unit="run"):
         try:
             counts[mirror.export(record)] += 1

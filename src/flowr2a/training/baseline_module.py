@@ -83,7 +83,9 @@ class BaselineModule(PlannerModule):
         self.model.take_data(data, fit)
 
     def apply_inference_knobs(self, model: dict) -> None:
-        self.model.apply_inference_knobs(model)
+        """The registry entry's inference keys of the `model` node, given to the model."""
+        keys = check_kind(self.kind).inference_keys
+        self.model.apply_inference_knobs({k: model[k] for k in keys if k in model})
 
     def losses(self, batch: dict[str, torch.Tensor], split: str = "train") -> dict[str, torch.Tensor]:
         features = self.model.encode_scene(batch)

@@ -6,7 +6,7 @@ from __future__ import annotations
 import lightning as L
 from omegaconf import DictConfig
 
-from flowr2a.planners import REGISTRY, check_kind
+from flowr2a.planners import BASELINE_MODULE, REGISTRY, check_kind
 
 
 def planner_kind(cfg: DictConfig) -> str:
@@ -21,7 +21,8 @@ def planner_class(kind: str) -> type[L.LightningModule]:
 def load_planner(kind: str, checkpoint) -> L.LightningModule:
     """The module of a `kind` checkpoint, on the CPU. A baseline's kind is given too: checkpoints saved
     before the baselines shared one module class do not hold it."""
-    extra = {} if kind == "flowr2a" else {"kind": kind}
+    entry = check_kind(kind)
+    extra = {"kind": kind} if entry.module == BASELINE_MODULE else {}
     return planner_class(kind).load_from_checkpoint(checkpoint, map_location="cpu", **extra)
 
 

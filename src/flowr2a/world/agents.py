@@ -84,20 +84,20 @@ def random_lane_chain(layout: MapLayout, start_lane: str, rng: np.random.Generat
     return chain
 
 
-def box_size(kind: ObjectType, users: RoadUserConfig) -> BoxSize:
-    return {
-        ObjectType.VEHICLE: users.vehicle_size,
-        ObjectType.BICYCLE: users.bicycle_size,
-        ObjectType.PEDESTRIAN: users.pedestrian_size,
-        ObjectType.TRAFFIC_CONE: users.cone_size,
-        ObjectType.BARRIER: users.barrier_size,
-        ObjectType.GENERIC_OBJECT: users.generic_object_size,
-    }[kind]
+# Which RoadUserConfig field holds each kind's size ranges.
+SIZE_FIELD = {
+    ObjectType.VEHICLE: "vehicle_size",
+    ObjectType.BICYCLE: "bicycle_size",
+    ObjectType.PEDESTRIAN: "pedestrian_size",
+    ObjectType.TRAFFIC_CONE: "cone_size",
+    ObjectType.BARRIER: "barrier_size",
+    ObjectType.GENERIC_OBJECT: "generic_object_size",
+}
 
 
 def sample_size(kind: ObjectType, users: RoadUserConfig, rng: np.random.Generator) -> np.ndarray:
     """(3,) length, width, height, each uniform in its range."""
-    size = box_size(kind, users)
+    size: BoxSize = getattr(users, SIZE_FIELD[kind])
     return np.array([rng.uniform(*size.length), rng.uniform(*size.width), rng.uniform(*size.height)])
 
 

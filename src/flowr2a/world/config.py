@@ -273,9 +273,10 @@ def legacy_fingerprint_form(world: WorldConfig | dict) -> dict:
     if users == RoadUserConfig():
         del nodes["road_users"]
     if "map" in nodes:
+        default = MapConfig()
         nodes["map"] = {
             key: value
             for key, value in map_node.items()
-            if key not in LATER_MAP_KEYS or getattr(map_cfg, key) != getattr(MapConfig(), key)
+            if key not in LATER_MAP_KEYS or getattr(map_cfg, key) != getattr(default, key)
         }
     return nodes
