@@ -64,10 +64,12 @@ def study_of(trained, name: str) -> optuna.Study:
 
 def trial_states(database: Path) -> list[str]:
     """The trials' states, read-only from the SQLite file (opening it through Optuna would create its tables
-    while the search process does); a running trial counts once its heartbeat is recorded."""
+    while the search process does); a running trial counts once its heartbeat is recorded and its parameters
+    are drawn (a trial killed between its creation and its draw has none to be re-run with)."""
     if not database.exists():
         return []
     query = ("SELECT state, EXISTS (SELECT 1 FROM trial_heartbeats h WHERE h.trial_id = t.trial_id) "
+             "AND EXISTS (SELECT 1 FROM trial_params p WHERE p.trial_id = t.trial_id) "
              "FROM trials t")  # fmt: skip
     try:
         with contextlib.closing(sqlite3.connect(f"file:{database}?mode=ro", uri=True, timeout=1)) as db:
