@@ -60,8 +60,7 @@ def validate_config(cfg: DictConfig) -> WorldConfig:
 def make_picture(cfg: DictConfig) -> Path:
     world = validate_config(cfg)
     scorer = ScorerConfig.from_dict(OmegaConf.to_container(cfg.sim, resolve=True))
-    scenes = planned_log(world, int(cfg.seed), str(cfg.split), int(cfg.log_index), scorer)
-    scene = scenes[int(cfg.frame)]
+    scene = planned_log(world, int(cfg.seed), str(cfg.split), int(cfg.log_index), scorer, [int(cfg.frame)])[0]
     speed = float(np.hypot(*scene.ego_state[3:5]))
     trajectories = motion_primitives(speed, int(cfg.num_trajectories), int(cfg.seed))
     result = score_for_picture(scene, trajectories, scorer)

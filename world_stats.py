@@ -177,9 +177,8 @@ def main(cfg: DictConfig) -> None:
     jobs = [(log, frame) for log in range(cfg.num_logs) for frame in cfg.frames]
     with tqdm(total=len(jobs), desc="world stats", unit="scene") as bar:
         for log_index in range(cfg.num_logs):
-            scenes = planned_log(world, cfg.seed, cfg.split, log_index, sim)
-            for frame in cfg.frames:
-                scene = scenes[frame]
+            scenes = planned_log(world, cfg.seed, cfg.split, log_index, sim, list(cfg.frames))
+            for scene in scenes:
                 generic = motion_primitives(float(scene.ego_state[3]), int(cfg.num_trajectories), log_index)
                 records.append(
                     scene_record(

@@ -19,12 +19,13 @@ sys.path.insert(0, str(ROOT))
 import train
 from flowr2a.data.kmeans import kmeans_anchors
 from flowr2a.evaluation.evaluate import evaluate_planner
-from flowr2a.evaluation.latency import COMPONENTS, latency_breakdown
+from flowr2a.evaluation.latency import latency_breakdown
 from flowr2a.models.diffusiondrive import (
     DiffusionDriveConfig,
     positive_modes,
     trajectory_losses,
 )
+from flowr2a.models.flowr2a import FlowR2A
 from flowr2a.models.hydra_mdp import aggregate_scores, imitation_target
 from flowr2a.models.ipad import IPadConfig, refinement_loss, winner_takes_all_l1
 from flowr2a.reports.results import parameter_count
@@ -32,6 +33,7 @@ from flowr2a.sim.scorer import score
 from flowr2a.training.online_labels import label_online
 from flowr2a.training.planners import check_overrides, planner_class, planner_module
 
+COMPONENTS = FlowR2A.LATENCY_STEPS  # the steps of the paper's Table 7 breakdown
 BASELINES = ("transfuser", "hydra_mdp", "diffusiondrive", "ipad")
 # 6 training logs: 24 scenes, enough human trajectories for DiffusionDrive's 20 anchors
 BASELINE_TINY = [*TINY_RUN, "data.train.num_logs=6", "stages.stage2_epochs=0"]

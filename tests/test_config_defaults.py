@@ -16,9 +16,10 @@ from pathlib import Path
 
 import pytest
 from conftest import composed
+from hydra.utils import get_object
 from omegaconf import OmegaConf
 
-from flowr2a.planners import REGISTRY, imported
+from flowr2a.planners import REGISTRY
 
 CONF = Path(__file__).resolve().parents[1] / "conf"
 
@@ -36,7 +37,7 @@ class Group:
 
     @property
     def cls(self) -> type:
-        return imported(self.config.replace(":", "."))
+        return get_object(self.config.replace(":", "."))
 
 
 # conf/model/default.yaml's reward encoder is the small CPU one; RewardEncoderConfig() keeps the reference

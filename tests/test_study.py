@@ -83,7 +83,7 @@ def test_points_evaluated_in_one_pass_equal_their_own_evaluations(tiny_run):
     cfg = composed(f"data.root={tiny_run.data}", *TINY_RUN)
     job, data, sampling, evaluation = build_data(cfg)
     data.setup("test")
-    module = load_trained("flowr2a", tiny_run.checkpoint, cfg)
+    module = load_trained(tiny_run.checkpoint, cfg)
     evaluation = dataclasses.replace(evaluation, latency_scenes=0)
     variants = [sampling, dataclasses.replace(sampling, cfg_scale=2.0, num_proposals=6)]
     torch.manual_seed(0)

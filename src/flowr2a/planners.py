@@ -12,8 +12,9 @@ the reports) without importing torch or Lightning.
 
 from __future__ import annotations
 
-import importlib
 from dataclasses import dataclass
+
+from hydra.utils import get_object
 
 BASELINE_MODULE = "flowr2a.training.baseline_module.BaselineModule"  # every baseline's (it takes a `kind`)
 
@@ -34,16 +35,10 @@ class PlannerEntry:
     own_knobs: tuple[str, ...] = ()
 
     def module_class(self):
-        return imported(self.module)
+        return get_object(self.module)
 
     def model_class(self):
-        return imported(self.model)
-
-
-def imported(path: str):
-    """The object at a dotted import path (`package.module.Name`)."""
-    module, name = path.rsplit(".", 1)
-    return getattr(importlib.import_module(module), name)
+        return get_object(self.model)
 
 
 FLOWR2A_KNOBS = (

@@ -119,9 +119,10 @@ def labeled_splits(data: DenseRewardDataModule):
         data.scene_pool.close()
 
 
-def load_trained(kind: str, checkpoint: Path, cfg: DictConfig):
-    """A trained `kind` module with this config's inference knobs (a baseline's `model.inference_*`)."""
-    module = load_planner(kind, checkpoint)
+def load_trained(checkpoint: Path, cfg: DictConfig):
+    """The trained module of this config's planner (`model.kind`) with its inference knobs (a baseline's
+    `model.inference_*`)."""
+    module = load_planner(planner_kind(cfg), checkpoint)
     module.apply_inference_knobs(plain(cfg, "model"))
     return module
 
@@ -137,7 +138,7 @@ def load_checkpoint(cfg: DictConfig):
     kind = planner_kind(cfg)
     check_readable(path)
     try:
-        module = load_trained(kind, path, cfg)
+        module = load_trained(path, cfg)
     except TypeError as error:  # the saved hyper-parameters are another planner class's arguments
         raise ValueError(
             f"checkpoint {path} does not hold a {kind} planner ({error}); pass the model= it was trained "

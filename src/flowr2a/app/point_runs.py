@@ -25,7 +25,7 @@ from flowr2a.app.build import build_data, load_trained
 from flowr2a.app.tracked_run import remove_unrecorded
 from flowr2a.config_utils import plain
 from flowr2a.evaluation.evaluate import EvaluationPoint, evaluate_points
-from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
+from flowr2a.tracking.knobs import fingerprints_of
 from flowr2a.tracking.run_record import RunRecord
 from flowr2a.tracking.run_store import RunStore
 from flowr2a.training.planners import check_overrides, planner_kind
@@ -41,10 +41,7 @@ class PointRun:
 
     @property
     def fingerprints(self) -> dict[str, str]:
-        return {
-            "training_fingerprint": training_fingerprint(self.cfg),
-            "run_fingerprint": run_fingerprint(self.cfg),
-        }
+        return fingerprints_of(self.cfg)
 
 
 def compose_point(overrides: list[str], run_dir: Path) -> PointRun:
@@ -96,7 +93,7 @@ def _evaluate(points, configs, fingerprints, pending, source: dict, checkpoint: 
     job, data, _, _ = configs[pending[0]]
     data.prepare_data()
     data.setup("test")
-    module = load_trained(planner_kind(first), checkpoint, first)
+    module = load_trained(checkpoint, first)
     reused = {"status": "reused", "from_run": source["run_id"], "checkpoint": str(checkpoint), "done": True}
     records = [
         RunRecord.create(points[i].run_dir, points[i].cfg, points[i].overrides, fingerprints[i])

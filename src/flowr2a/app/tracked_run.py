@@ -21,7 +21,7 @@ from flowr2a.app.build import build, check_readable, check_run_knobs, load_train
 from flowr2a.config_utils import plain
 from flowr2a.evaluation.evaluate import EvaluationPoint, evaluate_points, results_table
 from flowr2a.file_io import exclusive
-from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
+from flowr2a.tracking.knobs import fingerprints_of
 from flowr2a.tracking.run_record import RunRecord
 from flowr2a.tracking.run_store import RunStore
 from flowr2a.training.planners import planner_kind
@@ -59,7 +59,7 @@ def train_or_reuse(cfg, module, data, record: RunRecord, callbacks):
         store = RunStore(root)  # re-read under the lock: the run that held it may have trained this model
         reusable = store.trained_checkpoint(fp) if cfg.tracking.reuse_training and not cfg.resume else None
         if reusable:
-            return reuse(cfg, module, data, record, *reusable)
+            return reuse(cfg, data, record, *reusable)
         unfinished = (
             store.unfinished_checkpoint(fp) if cfg.tracking.resume_unfinished and not cfg.resume else None
         )
@@ -80,12 +80,12 @@ def resumable(source: dict, last: Path) -> tuple[dict, Path] | None:
     return None
 
 
-def reuse(cfg, module, data, record: RunRecord, source: dict, checkpoint: Path):
+def reuse(cfg, data, record: RunRecord, source: dict, checkpoint: Path):
     training = {"status": "reused", "from_run": source["run_id"], "checkpoint": str(checkpoint), "done": True}
     record.update(training={**training, "seconds": 0.0})
     print(f"reusing the model of run {source['run_id']} (same training fingerprint)")
     data.setup("test")
-    return load_trained(planner_kind(cfg), checkpoint, cfg)
+    return load_trained(checkpoint, cfg)
 
 
 def train_here(cfg, module, data, record: RunRecord, unfinished, callbacks):
@@ -125,21 +125,18 @@ def run_tracked(cfg: DictConfig, run_dir: Path, overrides: list[str], callbacks=
         L.seed_everything(int(cfg.seed), workers=True)  # the seed also draws the model's initial weights
         job, module, data, sampling, evaluation = build(cfg, overrides)
         store = RunStore(Path(cfg.tracking.root).resolve())  # reads (and checks) every record first
-        fingerprints = {
-            "training_fingerprint": training_fingerprint(cfg),
-            "run_fingerprint": run_fingerprint(cfg),
-        }
+        run_fingerprints = fingerprints_of(cfg)
     except Exception:
         remove_unrecorded(run_dir)  # bad input leaves nothing behind, not even Hydra's folder
         raise
-    done = store.done_run(fingerprints["run_fingerprint"]) if cfg.tracking.skip_done else None
+    done = store.done_run(run_fingerprints["run_fingerprint"]) if cfg.tracking.skip_done else None
     if done:
         print(f"skipped: run {done['run_id']} already did this ({done['dir']})")
         remove_unrecorded(run_dir)  # no second folder per skipped run
         return done
     for run_id in store.mark_dead():
         print(f"run {run_id} had died (killed, or its machine lost): recorded as failed")
-    record = RunRecord.create(run_dir, cfg, overrides, fingerprints)
+    record = RunRecord.create(run_dir, cfg, overrides, run_fingerprints)
     record.start_heartbeat()
     try:
         with torch.random.fork_rng():  # a run that labels its data trains exactly like one that finds it

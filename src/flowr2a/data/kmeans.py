@@ -133,14 +133,19 @@ def kmeans_anchors(trajectories: np.ndarray, k: int, iterations: int, seed: int)
             f"the train split has {len(trajectories)}"
         )
     xy = np.ascontiguousarray(trajectories[..., :2].reshape(len(trajectories), -1), dtype=np.float32)
-    labels = kmeans(xy, k, iterations, np.random.default_rng(seed))  # (N,)
-    count = np.bincount(labels, minlength=k)[:, None]  # (k, 1), every cluster non-empty
+    labels = kmeans(xy, k, iterations, np.random.default_rng(seed))  # (N,), every cluster non-empty
+    return member_means(trajectories.astype(np.float64), labels, k)
+
+
+def member_means(trajectories: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:
+    """(k, P, 3) float32 per-cluster means of (N, P, 3) poses: positions averaged, headings via sin/cos."""
+    count = np.bincount(labels, minlength=k).astype(np.float64)[:, None]  # (k, 1)
 
     def mean(values: np.ndarray) -> np.ndarray:  # (N, P) -> (k, P)
         sums = np.zeros((k, values.shape[1]))
         np.add.at(sums, labels, values)
         return sums / count
 
-    x, y, heading = np.moveaxis(trajectories.astype(np.float64), -1, 0)  # (N, P) each
+    x, y, heading = np.moveaxis(trajectories, -1, 0)  # (N, P) each
     centres = [mean(x), mean(y), np.arctan2(mean(np.sin(heading)), mean(np.cos(heading)))]
     return np.stack(centres, axis=-1).astype(np.float32)  # (k, P, 3)

@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flowr2a.config_utils import from_dict
-from flowr2a.data.kmeans import kmeans
+from flowr2a.data.kmeans import kmeans, member_means
 from flowr2a.sim.motion_primitives import motion_primitives
 from flowr2a.world.config import WorldConfig
 from flowr2a.world.generator import generate_log
@@ -334,27 +334,6 @@ def features(trajectories: np.ndarray, heading_weight: float) -> np.ndarray:
     """(N, 40, 3) -> (N, 24) float32 clustering features: the 0.5 s view with the heading in metres."""
     view = trajectories[:, VIEW] * np.array([1.0, 1.0, heading_weight])  # (N, 8, 3)
     return np.ascontiguousarray(view.reshape(len(view), -1), dtype=np.float32)
-
-
-def member_means(trajectories: np.ndarray, labels: np.ndarray, k: int) -> np.ndarray:
-    """(k, 40, 3) float32 per-cluster means of (N, 40, 3): positions averaged, headings via sin/cos."""
-    count = np.bincount(labels, minlength=k).astype(np.float64)[:, None]  # (k, 1)
-
-    def mean(values: np.ndarray) -> np.ndarray:  # (N, 40) -> (k, 40)
-        sums = np.zeros((k, NUM_POSES))
-        np.add.at(sums, labels, values)
-        return sums / count
-
-    heading = trajectories[..., 2]
-    out = np.stack(
-        [
-            mean(trajectories[..., 0]),
-            mean(trajectories[..., 1]),
-            np.arctan2(mean(np.sin(heading)), mean(np.cos(heading))),
-        ],
-        axis=-1,
-    )
-    return out.astype(np.float32)
 
 
 def cluster(trajectories: np.ndarray, cfg: VocabConfig) -> np.ndarray:

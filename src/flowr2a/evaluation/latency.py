@@ -11,11 +11,8 @@ import time
 
 import torch
 
-from flowr2a.models.flowr2a import FlowR2A
 from flowr2a.models.planner import Planner
 from flowr2a.models.sampling_config import SamplingConfig
-
-COMPONENTS = FlowR2A.LATENCY_STEPS
 
 
 def _timed(fn):
@@ -27,7 +24,7 @@ def _timed(fn):
 @torch.no_grad()
 def latency_breakdown(model: Planner, batch: dict[str, torch.Tensor], sampling: SamplingConfig) -> dict:
     """Seconds per component (and `total`) to plan the scenes of `batch` (one scene: a latency): the steps
-    of the planner's `timed_plan` (FlowR2A's COMPONENTS)."""
+    of the planner's `timed_plan` (FlowR2A's: `FlowR2A.LATENCY_STEPS`)."""
     out = {}
 
     def step(name: str, fn):

@@ -225,6 +225,8 @@ class CascadeLayer(nn.Module):
 
 
 class DiffusionDrive(BaselinePlanner):
+    PLAN_STEP = "denoising"  # noise + every decoder pass
+
     def __init__(self, cfg: DiffusionDriveConfig):
         super().__init__()
         self.cfg = cfg
@@ -287,9 +289,6 @@ class DiffusionDrive(BaselinePlanner):
                                          else inference_noise_timestep),
             inference_timesteps=tuple(int(t) for t in (inference_timesteps or cfg.inference_timesteps)),
         )  # fmt: skip
-
-    def encode_scene(self, batch: dict[str, Tensor]) -> SceneFeatures:
-        return self.perception(batch["input/bev_input"], batch["input/ego_status"], batch["input/command"])
 
     # ------------------------------------------------------------------------ normalised xy, noise
     def _normalise(self, xy: Tensor) -> Tensor:
@@ -369,9 +368,3 @@ class DiffusionDrive(BaselinePlanner):
         does not apply. The output is the highest-scored mode."""
         poses, logits = self.denoise(features, generator)
         return poses, logits.sigmoid()
-
-    @torch.no_grad()
-    def timed_plan(self, batch: dict[str, Tensor], sampling: SamplingConfig, step) -> None:
-        """The planning steps, each run through `step(name, fn)` (latency.py times them)."""
-        features = step("perception", lambda: self.encode_scene(batch))
-        step("denoising", lambda: self.propose(features, sampling))  # noise + every decoder pass

@@ -164,6 +164,8 @@ class ScorerLayer(nn.Module):
 
 
 class HydraMDP(BaselinePlanner):
+    PLAN_STEP = "scorer"  # all V entries scored, aggregated, top N
+
     def __init__(self, cfg: HydraMDPConfig):
         super().__init__()
         self.cfg = cfg
@@ -230,9 +232,6 @@ class HydraMDP(BaselinePlanner):
         """Other aggregation weights for a trained model (an inference-time knob: the heads stay)."""
         self.cfg = dataclasses.replace(self.cfg, inference_weights={k: float(v) for k, v in weights.items()})
 
-    def encode_scene(self, batch: dict[str, Tensor]) -> SceneFeatures:
-        return self.perception(batch["input/bev_input"], batch["input/ego_status"], batch["input/command"])
-
     def score_vocabulary(self, features: SceneFeatures, entries: Tensor | None = None) -> dict[str, Tensor]:
         """Logits (B, V') of every head (and `imi`) for vocabulary entries `entries` (V',), default all."""
         if not bool(self.vocabulary_set):
@@ -258,9 +257,3 @@ class HydraMDP(BaselinePlanner):
         scores = aggregate_scores(self.score_vocabulary(features), self.cfg.inference_weights)  # (B, V)
         top, index = scores.topk(min(sampling.num_proposals, self.cfg.num_vocab), dim=-1)  # (B, N) each
         return self.vocabulary[index], top  # (B, N, 8, 3), (B, N)
-
-    @torch.no_grad()
-    def timed_plan(self, batch: dict[str, Tensor], sampling: SamplingConfig, step) -> None:
-        """The planning steps, each run through `step(name, fn)` (latency.py times them)."""
-        features = step("perception", lambda: self.encode_scene(batch))
-        step("scorer", lambda: self.propose(features, sampling))  # all V entries, aggregation, top N

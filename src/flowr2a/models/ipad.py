@@ -207,6 +207,8 @@ def _mlp(d_in: int, d_hidden: int, d_out: int) -> nn.Sequential:
 
 
 class IPad(BaselinePlanner):
+    PLAN_STEP = "refinement"  # every iteration + the scorer
+
     def __init__(self, cfg: IPadConfig):
         super().__init__()
         self.cfg = cfg
@@ -236,9 +238,6 @@ class IPad(BaselinePlanner):
         # (n, K) each, ego_area (n, K, P, 2)
         logits = self.score(tokens[:n])
         return self.losses(poses, logits, labels, batch["target/human_poses"].float())
-
-    def encode_scene(self, batch: dict[str, Tensor]) -> SceneFeatures:
-        return self.perception(batch["input/bev_input"], batch["input/ego_status"], batch["input/command"])
 
     def _decode(self, q: Tensor) -> Tensor:
         """Tokens (B, K*P, D) -> poses (B, K, P, 3): x, y metres, heading tanh * pi. A proposal's P tokens
@@ -296,9 +295,3 @@ class IPad(BaselinePlanner):
         not apply (the proposals are the model's own, deterministic)."""
         poses, tokens = self.refine(features)
         return poses[-1], self.score(tokens)[self.cfg.score_target].sigmoid()
-
-    @torch.no_grad()
-    def timed_plan(self, batch: dict[str, Tensor], sampling: SamplingConfig, step) -> None:
-        """The planning steps, each run through `step(name, fn)` (latency.py times them)."""
-        features = step("perception", lambda: self.encode_scene(batch))
-        step("refinement", lambda: self.propose(features, sampling))  # every iteration + the scorer

@@ -48,7 +48,20 @@ class Planner(Protocol):
 
 class BaselinePlanner(nn.Module):
     """A baseline's plain-torch model as the generic `BaselineModule` trains it; hooks a planner does not
-    need keep these defaults. It also implements `Planner` (encode_scene, propose, timed_plan)."""
+    need keep these defaults. It also implements `Planner`: `propose` is its own; `encode_scene` runs its
+    `perception` encoder and `timed_plan` times that, then `propose` as the step named `PLAN_STEP`."""
+
+    PLAN_STEP = "planning"  # the latency table's name for what `propose` does (each baseline names its own)
+    perception: nn.Module  # flowr2a.models.perception.PerceptionEncoder
+
+    def encode_scene(self, batch: dict[str, Tensor]) -> SceneFeatures:
+        return self.perception(batch["input/bev_input"], batch["input/ego_status"], batch["input/command"])
+
+    @torch.no_grad()
+    def timed_plan(self, batch: dict[str, Tensor], sampling, step: Step) -> None:
+        """The planning steps, each run through `step(name, fn)` (latency.py times them)."""
+        features = step("perception", lambda: self.encode_scene(batch))
+        step(self.PLAN_STEP, lambda: self.propose(features, sampling))
 
     @classmethod
     def from_config(cls, model: dict, features: FeatureConfig, vocab: dict) -> BaselinePlanner:

@@ -37,6 +37,8 @@ class TransfuserConfig:
 
 
 class Transfuser(BaselinePlanner):
+    PLAN_STEP = "selection"  # its one trajectory (the imitation head ran in the perception step)
+
     def __init__(self, cfg: TransfuserConfig):
         super().__init__()
         self.cfg = cfg
@@ -50,9 +52,6 @@ class Transfuser(BaselinePlanner):
         """None of its own: its trajectory is the imitation head, trained by the perception losses."""
         return {"total": features.anchor.new_zeros(())}
 
-    def encode_scene(self, batch: dict[str, Tensor]) -> SceneFeatures:
-        return self.perception(batch["input/bev_input"], batch["input/ego_status"], batch["input/command"])
-
     @torch.no_grad()
     def propose(
         self, features: SceneFeatures, sampling: SamplingConfig, generator: torch.Generator | None = None
@@ -60,9 +59,3 @@ class Transfuser(BaselinePlanner):
         """The one trajectory (B, 1, 8, 3) and a constant score (B, 1); `sampling` does not apply."""
         trajectory = features.anchor[:, None]  # (B, 1, 8, 3)
         return trajectory, torch.zeros(trajectory.shape[:2], device=trajectory.device)
-
-    @torch.no_grad()
-    def timed_plan(self, batch: dict[str, Tensor], sampling: SamplingConfig, step) -> None:
-        """The planning steps, each run through `step(name, fn)` (latency.py times them)."""
-        features = step("perception", lambda: self.encode_scene(batch))  # includes the trajectory head
-        step("selection", lambda: self.propose(features, sampling))

@@ -18,7 +18,7 @@ from hydra.core.override_parser.overrides_parser import OverridesParser
 from omegaconf import DictConfig, OmegaConf
 
 from flowr2a.tracking import run_dirs  # noqa: F401  (the resolvers the configs use)
-from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
+from flowr2a.tracking.knobs import fingerprints_of
 
 CONF = Path(__file__).resolve().parents[3] / "conf"
 
@@ -111,8 +111,11 @@ def _configs(grid: str, base: list[str], copies: bool):
                     _set_value(cfg, key, value)
             for seed in seeds:  # the seed is a plain key: one config serves every seed
                 cfg.seed = seed
-                fingerprints = run_fingerprint(cfg), training_fingerprint(cfg)
-                yield Point(grid, params, seed, *fingerprints, (*overrides, f"seed={seed}")), cfg
+                both = fingerprints_of(cfg)
+                yield Point(
+                    grid, params, seed, both["run_fingerprint"], both["training_fingerprint"],
+                    (*overrides, f"seed={seed}"),
+                ), cfg  # fmt: skip
 
 
 def _is_group(key: str) -> bool:

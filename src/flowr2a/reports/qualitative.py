@@ -20,12 +20,11 @@ from flowr2a.viz.bev import draw_scene
 def planner_from_record(record: dict):
     """(module, data module, sampling, evaluation, scorer config) of a finished run, its checkpoint loaded."""
     from flowr2a.app.build import build_data, load_trained
-    from flowr2a.training.planners import planner_kind
 
     cfg = OmegaConf.create(record["config"])
     job, data, sampling, evaluation = build_data(cfg)
     data.setup("test")
-    module = load_trained(planner_kind(cfg), Path(record["training"]["checkpoint"]), cfg)
+    module = load_trained(Path(record["training"]["checkpoint"]), cfg)
     module.eval()
     return module, data, sampling, evaluation, job.sim
 

@@ -8,6 +8,7 @@ lights (what PDM-Closed can know), and the best v2 score without EC wins.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -172,10 +173,18 @@ def plan_reference(
 
 
 def planned_log(
-    world: WorldConfig, seed: int, split: str, log_index: int, scorer: ScorerConfig | None = None
+    world: WorldConfig,
+    seed: int,
+    split: str,
+    log_index: int,
+    scorer: ScorerConfig | None = None,
+    frames: Sequence[int] | None = None,
 ) -> list[Scene]:
     """The scenes of one log with their reference plans (what NAVSIM's metric caching adds before scoring),
-    planned by `world.reference_planner` with the job's `scorer` config."""
+    planned by `world.reference_planner` with the job's `scorer` config; only the scenes of `frames` (in
+    that order) when given: a plan costs a scoring of every candidate, so none is made for a scene unused."""
     scenes = generate_log(world, seed, split, log_index)
+    if frames is not None:
+        scenes = [scenes[frame] for frame in frames]
     plans = [plan_reference(scene, world.reference_planner, scorer) for scene in scenes]  # (40, 3) each
     return [dataclasses.replace(scene, reference_trajectory=plan) for scene, plan in zip(scenes, plans)]

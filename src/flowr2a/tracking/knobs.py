@@ -55,10 +55,19 @@ def split_knobs(cfg: DictConfig) -> tuple[dict, dict]:
 
 
 def training_fingerprint(cfg: DictConfig) -> str:
-    return fingerprint(training=split_knobs(cfg)[0])
+    """The trained model: equal for two runs that would train identically (whatever their inference)."""
+    return fingerprints_of(cfg)["training_fingerprint"]
 
 
 def run_fingerprint(cfg: DictConfig) -> str:
     """The whole experiment: equal for two runs that would train and evaluate identically."""
+    return fingerprints_of(cfg)["run_fingerprint"]
+
+
+def fingerprints_of(cfg: DictConfig) -> dict[str, str]:
+    """Both fingerprints of a run, as its record names them, from one split of its knobs."""
     training, inference = split_knobs(cfg)
-    return fingerprint(training=training, inference=inference)
+    return {
+        "training_fingerprint": fingerprint(training=training),
+        "run_fingerprint": fingerprint(training=training, inference=inference),
+    }

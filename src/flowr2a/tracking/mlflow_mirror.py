@@ -98,12 +98,13 @@ def milliseconds(timestamp: str | None) -> int | None:
     return None if timestamp is None else int(dt.datetime.fromisoformat(timestamp).timestamp() * 1000)
 
 
-def record_digest(record: dict) -> str:
+def record_digest(record: dict, logs: list[Path], dead: str | None) -> str:
     """What an export mirrors of a record: the record itself (not its heartbeat, but whether its process is
-    gone: a run that died while `running` shows anew as FAILED) and its artifacts' sizes."""
+    gone, `dead`: a run that died while `running` shows anew as FAILED) and its artifacts' sizes (its CSV
+    `logs` among them)."""
     data = {k: v for k, v in record.items() if k not in ("dir", "heartbeat")}
-    files = [(p.name, p.stat().st_size) for p in run_files(record)]
-    mirrored = [data, files, bool(is_dead(record))]
+    files = [(p.name, p.stat().st_size) for p in run_files(record, logs)]
+    mirrored = [data, files, bool(dead)]
     return hashlib.sha256(json.dumps(mirrored, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
 
@@ -112,15 +113,14 @@ def csv_logs(record: dict) -> list[Path]:
     return sorted(Path(record["dir"]).glob("logs/version_*/metrics.csv"))
 
 
-def run_files(record: dict) -> list[Path]:
+def run_files(record: dict, logs: list[Path]) -> list[Path]:
     folder = Path(record["dir"])
-    return [p for p in (folder / RECORD_NAME, folder / SCENE_METRICS, *csv_logs(record)) if p.is_file()]
+    return [p for p in (folder / RECORD_NAME, folder / SCENE_METRICS, *logs) if p.is_file()]
 
 
-def csv_log(record: dict) -> pd.DataFrame | None:
-    """The run's own CSV training log, one row per (epoch, step), if it has any metric (a reused model has
-    none: its curves are its source run's)."""
-    logs = csv_logs(record)
+def csv_log(logs: list[Path]) -> pd.DataFrame | None:
+    """The run's own CSV training log (the newest of its `csv_logs`), one row per (epoch, step), if it has
+    any metric (a reused model has none: its curves are its source run's)."""
     log = read_log(logs[-1]) if logs else None
     return log if log is not None and curve_groups(log.columns) else None
 
@@ -154,8 +154,8 @@ def final_metrics(record: dict) -> dict[str, float]:
     return metrics
 
 
-def record_tags(record: dict, table: str | None) -> dict[str, str]:
-    """The run's tags; `table`, the record's results table, is its description."""
+def record_tags(record: dict, table: str | None, dead: str | None) -> dict[str, str]:
+    """The run's tags; `table`, the record's results table, is its description; `dead`: `is_dead`'s."""
     training, git = record.get("training") or {}, record.get("git") or {}
     tags = {
         RUN_ID_TAG: record["run_id"],
@@ -167,7 +167,7 @@ def record_tags(record: dict, table: str | None) -> dict[str, str]:
         "training_fingerprint": record["training_fingerprint"],
         "run_fingerprint": record["run_fingerprint"],
         "model": str(training.get("status")),  # trained | resumed | reused | continued
-        "dead": str(is_dead(record)),  # why a `running` record's process is gone (shown as FAILED)
+        "dead": str(dead),  # why a `running` record's process is gone (shown as FAILED)
         "from_run": str(training.get("from_run")),
         "git.revision": str(git.get("revision")),
         "git.dirty": str(git.get("dirty")),
@@ -254,23 +254,27 @@ class Mirror:
 
     def export(self, record: dict) -> str:
         """Bring the record's MLflow run up to date: 'created', 'updated' or 'unchanged'."""
-        digest = record_digest(record)
+        # read once, so that the digest, the tags and the status agree (is_dead reads the clock)
+        logs, dead = csv_logs(record), is_dead(record)
+        digest = record_digest(record, logs, dead)
         run, created = self.run_for(record)
         if run.data.tags.get(DIGEST_TAG) == digest:  # as the experiment's runs were read: no query per run
             return "unchanged"
         mlflow_id = run.info.run_id
-        run = self.client.get_run(mlflow_id)  # what it holds now, to log only what it lacks
+        if not created:  # a run created now holds nothing yet
+            run = self.client.get_run(mlflow_id)  # what it holds now, to log only what it lacks
         self.log_params(mlflow_id, run, knob_params(record))
         ended = milliseconds(record.get("ended") or record["started"])
         self.log_metrics(mlflow_id, run, final_metrics(record), ended)
-        log = csv_log(record)
+        log = csv_log(logs)
         if log is not None and not run.data.tags.get(CURVES_TAG) and record["status"] != "running":
             self.replay_curves(mlflow_id, log, milliseconds(record["started"]))  # a live CSV is not whole
         metrics = record.get("metrics")
         table = results_table(metrics, str(record.get("planner"))) if metrics else None
         self.log_artifacts(mlflow_id, record, log, table)
-        self.client.log_batch(mlflow_id, tags=[RunTag(k, v) for k, v in record_tags(record, table).items()])
-        self.set_status(mlflow_id, record)
+        tags = record_tags(record, table, dead)
+        self.client.log_batch(mlflow_id, tags=[RunTag(k, v) for k, v in tags.items()])
+        self.set_status(mlflow_id, record, dead)
         self.client.set_tag(mlflow_id, DIGEST_TAG, digest)  # last: an export cut off before it is redone
         return "created" if created else "updated"
 
@@ -324,9 +328,10 @@ class Mirror:
                 draw_training_curves(log, run_name(record)).savefig(picture, dpi=80)
                 self.client.log_artifact(mlflow_id, str(picture))
 
-    def set_status(self, mlflow_id: str, record: dict) -> None:
-        """The record's status; a `running` record whose process is gone (`is_dead`) shows as FAILED."""
-        status = "FAILED" if is_dead(record) else STATUS[record["status"]]
+    def set_status(self, mlflow_id: str, record: dict, dead: str | None) -> None:
+        """The record's status; a `running` record whose process is gone (`dead`, `is_dead`'s reason) shows
+        as FAILED."""
+        status = "FAILED" if dead else STATUS[record["status"]]
         if status == "RUNNING":
             self.client.update_run(mlflow_id, status=status)
         else:

@@ -4,7 +4,6 @@ are the scenes (so that two-frame comfort is defined), each cut as NAVSIM cuts a
 from __future__ import annotations
 
 import hashlib
-from collections.abc import Iterator
 
 import numpy as np
 
@@ -184,9 +183,3 @@ def _ego_frame_poses(ego_state: np.ndarray, poses: np.ndarray) -> np.ndarray:
     heading = np.angle(np.exp(1j * (poses[:, 2] - h0)))
     return np.stack([c * dx + s * dy, -s * dx + c * dy, heading], axis=1)
 
-
-def generate_scenes(
-    cfg: WorldConfig, seed: int, split: str, num_logs: int, start: int = 0
-) -> Iterator[Scene]:
-    for log_index in range(start, start + num_logs):
-        yield from generate_log(cfg, seed, split, log_index)
