@@ -28,9 +28,10 @@ def measure(args: dict) -> dict:
     """Seconds of the vocabulary and of labeling the splits, scenes labeled, peak RSS (MiB)."""
     with tempfile.TemporaryDirectory() as root:
         train, val, test = args["logs"]
+        frames = frames_per_log()
         common = [
             sys.executable, "label.py", f"data.root={root}", f"hydra.run.dir={root}/hydra",
-            f"data.train.num_logs={train}", f"data.val.num_logs={val}", f"data.test.num_logs={test}",
+            f"data.train.num_logs={train}", f"data.val.num_logs={val}", test_size_override(test, frames),
             f"vocab.size={args['vocab_size']}",
         ]  # fmt: skip
         seconds = {}
@@ -38,9 +39,16 @@ def measure(args: dict) -> dict:
             start = time.perf_counter()
             subprocess.run([*common, f"split={split}"], check=True, capture_output=True, text=True)
             seconds[name] = time.perf_counter() - start
-        frames = frames_per_log()
         peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         return {**seconds, "scenes": (train + val + test) * frames, "peak_mib": peak}
+
+
+def test_size_override(logs: int, frames: int) -> str:
+    """The test split's size as the tree this runs in spells it: `evaluation.test_scenes` (in scenes) since
+    it left the data config, `data.test.num_logs` before."""
+    if (Path.cwd() / "conf" / "evaluation" / "default.yaml").is_file():
+        return f"evaluation.test_scenes={logs * frames}"
+    return f"data.test.num_logs={logs}"
 
 
 def frames_per_log() -> int:

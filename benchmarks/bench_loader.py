@@ -55,7 +55,7 @@ def main() -> None:
 
 def run(args: argparse.Namespace, root: str) -> None:
     data = DataConfig(root=root, train=SplitConfig(args.logs), verify_checksums=False)
-    job = LabelJob(WorldConfig(), ScorerConfig(), FeatureConfig(), data)
+    job = LabelJob(WorldConfig(), ScorerConfig(), FeatureConfig(), data, test_logs=1)  # train alone is read
     vocab_cfg = dataclasses.replace(VocabConfig(), size=args.vocab_size)
     label_shard(job, vocab_cfg, "train", ShardSpec(0, 1), num_workers=available_cores())
     split, vocab = open_store_split(job, vocab_cfg, "train")

@@ -12,6 +12,7 @@ defaults:
   - model: default
   - sampling: default  # inference: proposals and selection at evaluation (not part of the trained model)
   - sampling@stage2_sampling: default  # training: the proposals stage 2 trains the selector on
+  - evaluation: default  # inference: the split evaluated (the test split's size) and what is measured
   - trainer: cpu
   - logger: csv
   - _self_
@@ -47,11 +48,6 @@ optim:
   weight_decay: 0.0001
   warmup_fraction: 0.03
   min_lr: 0.000001
-evaluation:
-  split: test
-  batch_size: 16
-  proposal_counts: [1, 4]
-  latency_scenes: 8  # one-scene plans timed per component (Table 7) into the record; 0: none
 tracking:
   root: outputs/runs  # the run store: one folder per run (on a cluster: storage every node sees)
   skip_done: true  # a run whose whole config (training + inference) matches a finished run is skipped

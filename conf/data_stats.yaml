@@ -6,6 +6,7 @@ defaults:
   - features: default
   - vocab: default
   - data: default
+  - evaluation: default  # evaluation.test_scenes: the size of the test split (its own store)
   - pair_draws: default
   - _self_
 split: train

@@ -8,6 +8,7 @@ defaults:
   - features: default
   - vocab: default
   - data: default
+  - evaluation: default  # evaluation.test_scenes: the size of the test split (its own store)
   - _self_
 split: all  # train | val | test | all (the same shard of every split) | none (vocabulary + manifest only)
 shard: 0/1  # i/n: the i-th of n contiguous ranges of each split's logs (or an index i with num_shards)

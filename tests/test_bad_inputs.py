@@ -63,6 +63,9 @@ RUN_OVERRIDES = [
     ("evaluation.split=holdout", r"evaluation.split='holdout'"),
     ("evaluation.batch_size=0", r"evaluation.batch_size=0"),
     ("evaluation.latency_scenes=-1", r"latency_scenes=-1"),
+    ("evaluation.test_scenes=6", r"test_scenes=6 must be a positive multiple of world.log.frames_per_log=4"),
+    ("evaluation.test_scenes=0", r"evaluation.test_scenes=0 must be a positive multiple"),
+    ("evaluation.test_scenes=ten", r"evaluation.test_scenes='ten': must be a whole number"),
     ("+trainer.max_epochs=3", r"stages.stage1_epochs"),
     ("reward.specs.0.target=0.7", r"target=0.7; allowed"),
 ]
@@ -147,7 +150,10 @@ def test_keys_that_only_look_like_an_old_one_pass():
     refuse_renamed(["-m", "--cfg", "job", "pair_draws.alpha=0.3"])  # flags are not overrides
 
 
-@pytest.mark.parametrize("script", ["train.py", "evaluate.py", "conditioning.py", "data_stats.py"])
+SCRIPTS = ["train.py", "evaluate.py", "conditioning.py", "data_stats.py", "label.py"]
+
+
+@pytest.mark.parametrize("script", SCRIPTS)
 def test_a_script_refuses_an_old_key_before_hydra_and_writes_nothing(script, tmp_path):
     result = run_script(script, "sampler.alpha=0.3", f"hydra.run.dir={tmp_path / 'run'}")
     assert result.returncode != 0
@@ -155,11 +161,43 @@ def test_a_script_refuses_an_old_key_before_hydra_and_writes_nothing(script, tmp
     assert "Traceback" not in result.stderr and not (tmp_path / "run").exists()
 
 
+# --- the test split's size moved from data.test.num_logs (logs) to evaluation.test_scenes (scenes) ----------
+NEW_KNOB = "the test split's size is an evaluation knob now, in scenes: evaluation.test_scenes="
+
+
+@pytest.mark.parametrize(
+    ("overrides", "fixed"),
+    [
+        (["data.test.num_logs=50"], "200 (data.test.num_logs x world.log.frames_per_log = 50 x 4)"),
+        (["world.log.frames_per_log=2", "+data.test.num_logs=3"], "6 (data.test.num_logs x world.log.frames_per_log = 3 x 2)"),
+        (["data.test.num_logs=10,20"], "<scenes>, a positive multiple of world.log.frames_per_log"),
+        (["data.test={num_logs:5}"], "<scenes>, a positive multiple"),
+        (["~data.test"], "<scenes>, a positive multiple"),
+    ],
+)  # fmt: skip
+def test_the_old_test_split_size_names_the_new_knob(overrides, fixed):
+    from flowr2a.config_renames import refuse_renamed
+
+    with pytest.raises(ValueError, match=f"^{re.escape(overrides[-1])}: {re.escape(NEW_KNOB + fixed)}"):
+        refuse_renamed(["seed=1", *overrides])
+    refuse_renamed(["data.train.num_logs=3", "data.tests=1", "evaluation.test_scenes=8"])  # not the old key
+
+
+@pytest.mark.parametrize("script", ["train.py", "label.py", "evaluate.py"])
+def test_a_script_refuses_the_old_test_split_size_and_writes_nothing(script, tmp_path):
+    result = run_script(script, "data.test.num_logs=50", f"data.root={tmp_path / 'data'}",
+                        f"hydra.run.dir={tmp_path / 'run'}")  # fmt: skip
+    assert result.returncode != 0 and f"data.test.num_logs=50: {NEW_KNOB}200" in result.stderr
+    assert "Traceback" not in result.stderr and not any(tmp_path.iterdir())
+
+
 def test_a_study_refuses_an_old_key_before_it_plans():
     import study
 
     with pytest.raises(SystemExit, match=r"sampler was renamed pair_draws: pair_draws.alpha=0.3"):
         study.main(["paper", "--dry-run", "--", "sampler.alpha=0.3"])
+    with pytest.raises(SystemExit, match=r"data.test.num_logs=3000: .* evaluation.test_scenes=12000"):
+        study.main(["paper", "--dry-run", "--", "data=paper", "data.test.num_logs=3000"])
 
 
 @pytest.mark.parametrize("content", [b"", b"\x8f\x02not a checkpoint at all" * 40])

@@ -5,6 +5,7 @@ winner-takes-all loss, iPad's refinement loss and online labels); FlowR2A-only o
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import sys
 
@@ -376,7 +377,7 @@ def test_fit_saves_the_data_it_took_in_the_checkpoint(store, kind, tmp_path):
 def test_evaluation_scores_each_baseline_and_times_its_own_steps(store, kind, steps):
     _overrides, job, data, sampling, evaluation = store
     module = built(store, kind)
-    cfg = evaluation.__class__(split="test", batch_size=4, proposal_counts=(1, 4), latency_scenes=1)
+    cfg = dataclasses.replace(evaluation, batch_size=4, proposal_counts=(1, 4), latency_scenes=1)
     metrics = evaluate_planner(module.model, data.datasets["test"], sampling, cfg, job.sim, 0)
     assert metrics["scenes"] == 4
     one = ("selected@1/pdms",) if kind != "transfuser" else ()  # one proposal: selected@1 is selected@all

@@ -22,9 +22,9 @@ from flowr2a.data.dataset import DenseRewardDataset
 from flowr2a.data.features import FeatureConfig, build_features
 from flowr2a.data.label_schema import decode
 from flowr2a.data.labeling import LabelJob
-from flowr2a.data.pipeline import ensure_labeled, label_shard, open_store_split, store_fingerprint
-from flowr2a.data.store import store_path
+from flowr2a.data.pipeline import ensure_labeled, label_shard, open_store_split
 from flowr2a.data.store_files import StoreError
+from flowr2a.data.store_keys import store_fingerprint, store_location
 from flowr2a.data.vocabulary import VocabConfig
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.reference_planner import planned_log
@@ -36,25 +36,27 @@ TINY_VOCAB = {"size": 256, "source_logs": 2, "holdout_logs": 1}  # conftest.TINY
 TINY_VOCAB_OVERRIDES = [f"vocab.{k}={v}" for k, v in TINY_VOCAB.items()]
 
 
-def tiny_job(root: Path, train_logs: int = 3) -> tuple[LabelJob, VocabConfig]:
-    """The label job of conftest.TINY_DATA (with `train_logs` training logs) on the data root `root`."""
-    data = DataConfig(root=str(root), train=SplitConfig(train_logs), val=SplitConfig(1), test=SplitConfig(1))
-    return LabelJob(WorldConfig(), ScorerConfig(), FeatureConfig(), data), VocabConfig(**TINY_VOCAB)
+def tiny_job(root: Path, train_logs: int = 3, test_logs: int = 1) -> tuple[LabelJob, VocabConfig]:
+    """The label job of conftest.TINY_DATA (with `train_logs` training logs, `test_logs` test logs) on the
+    data root `root`."""
+    data = DataConfig(root=str(root), train=SplitConfig(train_logs), val=SplitConfig(1))
+    job = LabelJob(WorldConfig(), ScorerConfig(), FeatureConfig(), data, test_logs=test_logs)
+    return job, VocabConfig(**TINY_VOCAB)
 
 
-def tiny_store(root: Path) -> Path:
-    """The folder of the tiny job's store under the data root `root`."""
-    return store_path(root, store_fingerprint(*tiny_job(root)))
+def tiny_store(root: Path, split: str = "train") -> Path:
+    """The folder of the tiny job's store of `split` under the data root `root` (train and val share one)."""
+    return store_location(*tiny_job(root), split)
 
 
 @pytest.fixture(scope="module")
 def store(tiny_data, tmp_path_factory):
-    """The shared tiny store's vocabulary and train split (3 logs, 12 scenes), copied: these tests write
-    into their store, and its val and test splits are left for the data module to label."""
+    """The shared tiny training store's vocabulary and train split (3 logs, 12 scenes), copied: these tests
+    write into their store, and its val split and the test store are left for the data module to label."""
     root = tmp_path_factory.mktemp("store")
     source = tiny_store(tiny_data)
     shutil.copytree(
-        source, tiny_store(root), ignore=lambda folder, _: {"val", "test"} if folder == str(source) else ()
+        source, tiny_store(root), ignore=lambda folder, _: {"val"} if folder == str(source) else ()
     )
     job, vocab_cfg = tiny_job(root)
     split, vocab = open_store_split(job, vocab_cfg, "train")
@@ -148,15 +150,13 @@ def test_two_shards_hold_the_same_scenes_as_one(store, tmp_path):
 def test_another_configuration_is_never_reused(store, tmp_path):
     job, vocab_cfg, _, _ = store
     other = dataclasses.replace(job, sim=dataclasses.replace(job.sim, lane_keeping_deviation=0.7))
-    assert store_fingerprint(other, vocab_cfg) != store_fingerprint(job, vocab_cfg)
-    assert store_path(job.data.root, store_fingerprint(other, vocab_cfg)) != store_path(
-        job.data.root, store_fingerprint(job, vocab_cfg)
-    )
+    assert store_fingerprint(other, vocab_cfg, "train") != store_fingerprint(job, vocab_cfg, "train")
+    assert store_location(other, vocab_cfg, "train") != store_location(job, vocab_cfg, "train")
     with pytest.raises(StoreError, match="no store for this configuration"):
         open_store_split(other, vocab_cfg, "train")
     # A store folder that holds another configuration's data (copied or renamed) is refused by name.
-    src = store_path(job.data.root, store_fingerprint(job, vocab_cfg))
-    dst = store_path(job.data.root, store_fingerprint(other, vocab_cfg))
+    src = store_location(job, vocab_cfg, "train")
+    dst = store_location(other, vocab_cfg, "train")
     dst.mkdir(parents=True)
     (dst / "manifest.json").write_text((src / "manifest.json").read_text())
     with pytest.raises(StoreError, match=r"differing keys: \['sim.lane_keeping_deviation'\]"):
@@ -194,7 +194,7 @@ def test_more_shards_than_logs_is_refused():
 def test_damaged_files_are_detected_by_name(store, tmp_path, damage):
     job, vocab_cfg, split, _ = store
     root = tmp_path / "root"
-    src = store_path(job.data.root, store_fingerprint(job, vocab_cfg))
+    src = store_location(job, vocab_cfg, "train")
     shutil.copytree(src, root / src.name)
     job2 = dataclasses.replace(job, data=dataclasses.replace(job.data, root=str(root)))
     victim = root / src.name / "train" / split.shards[0].path.name / "vocab.ttc_time.npy"
@@ -212,7 +212,7 @@ def test_damaged_files_are_detected_by_name(store, tmp_path, damage):
 
 
 def _copy_store(job: LabelJob, vocab_cfg: VocabConfig, root: Path) -> tuple[LabelJob, Path]:
-    src = store_path(job.data.root, store_fingerprint(job, vocab_cfg))
+    src = store_location(job, vocab_cfg, "train")
     shutil.copytree(src, root / src.name)
     return dataclasses.replace(job, data=dataclasses.replace(job.data, root=str(root))), root / src.name
 
@@ -251,7 +251,7 @@ def test_a_consolidation_killed_half_way_is_redone(store, tmp_path, monkeypatch)
     with pytest.raises(KeyboardInterrupt):
         label_shard(job2, vocab_cfg, "train", ShardSpec(0, 1))
     monkeypatch.setattr(shard_writer.os, "replace", real_replace)
-    path = store_path(job2.data.root, store_fingerprint(job2, vocab_cfg))
+    path = store_location(job2, vocab_cfg, "train")
     assert list(path.glob("train/*.staging")) and list(path.glob("train/*.partial/log_*.npz"))
     label_shard(job2, vocab_cfg, "train", ShardSpec(0, 1))  # consolidates again, labels nothing
     assert not list(path.glob("train/*.staging")) and not list(path.glob("train/*.partial"))
@@ -292,12 +292,15 @@ def _tree(store: Path) -> dict[str, bytes]:
 
 
 def test_split_none_builds_only_the_vocabulary_and_manifest(tmp_path):
+    """Of the training store and the test store, which share one vocabulary (the second a copy)."""
     args = [a for a in _label_args(tmp_path) if a != "split=train"] + ["split=none"]
     result = run_script("label.py", *args, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]
-    store = next(tmp_path.glob("dense_*"))
-    assert (store / "vocabulary.npy").is_file() and (store / "manifest.json").is_file()
-    assert not any((store / split).exists() for split in ("train", "val", "test"))
+    stores = [next(tmp_path.glob("dense_*")), next(tmp_path.glob("test_*"))]
+    for store in stores:
+        assert (store / "vocabulary.npy").is_file() and (store / "manifest.json").is_file()
+        assert not any((store / split).exists() for split in ("train", "val", "test"))
+    assert len({(store / "vocabulary.npy").read_bytes() for store in stores}) == 1
 
 
 def test_killed_run_resumes_and_matches_an_uninterrupted_run(tiny_data, tmp_path):
@@ -332,9 +335,7 @@ def test_killed_run_resumes_and_matches_an_uninterrupted_run(tiny_data, tmp_path
     assert resumed.returncode == 0, resumed.stderr[-2000:]
     assert f"resuming: {len(chunks)} of {logs} logs already labeled" in resumed.stdout
     killed_tree = _tree(tiny_store(killed))
-    clean_tree = {
-        k: v for k, v in _tree(tiny_store(tiny_data)).items() if not k.startswith(("val/", "test/"))
-    }
+    clean_tree = {k: v for k, v in _tree(tiny_store(tiny_data)).items() if not k.startswith("val/")}
     assert sorted(killed_tree) == sorted(clean_tree)
     differing = [name for name in clean_tree if killed_tree[name] != clean_tree[name]]
     assert not differing, differing
@@ -384,7 +385,7 @@ def test_joblib_multirun_over_shards_equals_one_process(tmp_path):
         "split=train",
         "data.train.num_logs=4",
         "data.val.num_logs=1",
-        "data.test.num_logs=1",
+        "evaluation.test_scenes=4",
         "num_workers=1",
         *TINY_VOCAB_OVERRIDES,
     ]
@@ -415,7 +416,7 @@ def test_datamodule_labels_missing_splits_and_serves_batches(store):
     module = DenseRewardDataModule(
         job, vocab_cfg, PairDrawsConfig(decoder_draws=4, selector_draws=4), batch_size=5
     )
-    module.prepare_data()  # train is labeled; val and test (1 log each) are labeled now
+    module.prepare_data()  # train is labeled; val and the test store (1 log each) are labeled now
     module.setup("fit")
     assert [len(module.datasets[s]) for s in ("train", "val", "test")] == [len(split), 4, 4]
     batch = next(iter(module.train_dataloader()))
@@ -452,12 +453,13 @@ def test_a_damaged_finished_shard_is_set_aside_and_labeled_again(tiny_data, tmp_
 
 
 def test_a_labeled_store_is_used_without_writing_to_it(tiny_data, tmp_path):
-    """A training run on a complete store only reads it (a store on read-only storage works): no lock file
-    is created and no file changes."""
-    shutil.copytree(tiny_store(tiny_data), tiny_store(tmp_path))
-    for lock in tiny_store(tmp_path).glob("**/*.lock"):
+    """A training run on complete stores (training and test) only reads them (stores on read-only storage
+    work): no lock file is created and no file changes."""
+    for split in ("train", "test"):
+        shutil.copytree(tiny_store(tiny_data, split), tiny_store(tmp_path, split))
+    for lock in tmp_path.glob("**/*.lock"):
         lock.unlink()
-    files = lambda: {p: (p.stat().st_size, p.stat().st_mtime_ns) for p in tiny_store(tmp_path).glob("**/*")}
+    files = lambda: {p: (p.stat().st_size, p.stat().st_mtime_ns) for p in tmp_path.glob("**/*")}
     before = files()
     job, vocab_cfg = tiny_job(tmp_path)
     ensure_labeled(job, vocab_cfg, ("train", "val", "test"))

@@ -15,7 +15,8 @@ from conftest import composed
 from omegaconf import open_dict
 
 import flowr2a.world.generator as generator
-from flowr2a.data.pipeline import job_from_config, store_configs, store_fingerprint
+from flowr2a.data.pipeline import job_from_config
+from flowr2a.data.store_keys import store_configs, store_fingerprint
 from flowr2a.fingerprint import canonical
 from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
 from flowr2a.world.config import LATER_MAP_KEYS, BoxSize, RoadUserConfig, WorldConfig
@@ -133,13 +134,13 @@ def test_the_training_and_run_fingerprints_take_road_users_only_off_their_defaul
 
 def test_the_store_fingerprint_takes_road_users_only_off_their_default():
     job, vocab = job_from_config(composed())
-    world = canonical(store_configs(job, vocab)["world"])
+    world = canonical(store_configs(job, vocab, "train")["world"])
     before = {k: v for k, v in canonical(job.world).items() if k != "road_users"}  # as before the node
     before["map"] = {k: v for k, v in before["map"].items() if k not in LATER_MAP_KEYS}  # and the map keys
     assert world == before
     changed, _ = job_from_config(composed("world.road_users.bicycle_speed_limit=[3.0,7.0]"))
-    assert "road_users" in canonical(store_configs(changed, vocab)["world"])
-    assert store_fingerprint(changed, vocab) != store_fingerprint(job, vocab)
+    assert "road_users" in canonical(store_configs(changed, vocab, "train")["world"])
+    assert store_fingerprint(changed, vocab, "train") != store_fingerprint(job, vocab, "train")
 
 
 @pytest.mark.parametrize(
@@ -183,13 +184,14 @@ def test_the_fingerprints_take_the_later_map_keys_only_off_their_default():
     assert run_fingerprint(default) == run_fingerprint(without_later_map_keys(composed()))
     assert training_fingerprint(default) == training_fingerprint(without_later_map_keys(composed()))
     job, vocab = job_from_config(default)
-    stored_map = canonical(store_configs(job, vocab)["world"])["map"]
+    stored_map = canonical(store_configs(job, vocab, "train")["world"])["map"]
     assert stored_map == {k: v for k, v in canonical(job.world.map).items() if k not in LATER_MAP_KEYS}
     for override in ("world.map.placement_offset=[-100.0,100.0]", "world.map.curve_lead_in=[20.0,90.0]"):
         changed = composed(override)
         assert training_fingerprint(changed) != training_fingerprint(default), override
         changed_job, _ = job_from_config(changed)
-        assert store_fingerprint(changed_job, vocab) != store_fingerprint(job, vocab), override
+        before, after = (store_fingerprint(j, vocab, "train") for j in (job, changed_job))
+        assert after != before, override
 
 
 def test_the_placement_ranges_place_the_layout():

@@ -19,6 +19,7 @@ from flowr2a.models.reward_encoder import RewardVariant
 from flowr2a.models.sampling_config import SamplingConfig
 from flowr2a.planners import REGISTRY
 from flowr2a.tracking import run_dirs  # noqa: F401  (the resolvers configs use: ${add:...} of some grids)
+from flowr2a.tracking.test_split_move import config_of_now
 from flowr2a.training.datamodule import DenseRewardDataModule
 from flowr2a.training.planners import check_overrides, load_planner, planner_kind, planner_module
 from flowr2a.training.stages import StagesConfig
@@ -43,9 +44,11 @@ def check_run_knobs(cfg: DictConfig) -> None:
 
 
 def build_data(cfg: DictConfig):
-    """The label job, data module and inference configs, checked before any data is labeled."""
+    """The label job, data module and inference configs, checked before any data is labeled. A stored
+    record's config from before the test split left `data` is read as it is written now."""
+    cfg = config_of_now(cfg)
     check_run_knobs(cfg)
-    job, vocab = job_from_config(cfg)
+    job, vocab = job_from_config(cfg)  # evaluation.test_scenes: whole logs of world.log.frames_per_log
     pair_draws = PairDrawsConfig.from_dict(plain(cfg, "pair_draws"))
     sampling = from_dict(SamplingConfig, plain(cfg, "sampling"), "sampling")
     if planner_kind(cfg) == "flowr2a":  # r_high must ask each guided reward for a declared target

@@ -28,6 +28,7 @@ from flowr2a.evaluation.evaluate import EvaluationPoint, evaluate_points
 from flowr2a.tracking.knobs import fingerprints_of
 from flowr2a.tracking.run_record import RunRecord
 from flowr2a.tracking.run_store import RunStore
+from flowr2a.training.datamodule import DenseRewardDataModule
 from flowr2a.training.planners import check_overrides, planner_kind
 
 CONF = Path(__file__).resolve().parents[3] / "conf"
@@ -91,8 +92,7 @@ def _evaluate(points, configs, fingerprints, pending, source: dict, checkpoint: 
         torch.set_num_threads(int(first.threads))
     L.seed_everything(int(first.seed), workers=True)
     job, data, _, _ = configs[pending[0]]
-    data.prepare_data()
-    data.setup("test")
+    stores = labeled_test_sizes([configs[i][1] for i in pending])
     module = load_trained(checkpoint, first)
     reused = {"status": "reused", "from_run": source["run_id"], "checkpoint": str(checkpoint), "done": True}
     records = [
@@ -104,18 +104,18 @@ def _evaluate(points, configs, fingerprints, pending, source: dict, checkpoint: 
             record.update(training={**reused, "seconds": 0.0})
             record.start_heartbeat()
         groups: dict[tuple, list[int]] = {}
-        for slot, i in enumerate(pending):
-            evaluation = configs[i][3]
-            groups.setdefault((evaluation.split, evaluation.batch_size), []).append(slot)
-        for (split, _), slots in groups.items():
+        for slot, i in enumerate(pending):  # one pass per split read: per test split size, batch size
+            groups.setdefault(configs[i][3].one_pass, []).append(slot)
+        for (split, _, _), slots in groups.items():
             evaluated = [
                 EvaluationPoint(
                     configs[pending[s]][2], configs[pending[s]][3], plain(points[pending[s]].cfg, "model")
                 )
                 for s in slots
             ]
+            dataset = stores[configs[pending[slots[0]]][1].job.test_logs].datasets[split]
             evaluate_points(
-                module.model, data.datasets[split], evaluated, job.sim, int(first.seed), data.scene_pool,
+                module.model, dataset, evaluated, job.sim, int(first.seed), data.scene_pool,
                 module.apply_inference_knobs,
             )  # fmt: skip
             for s, point in zip(slots, evaluated):
@@ -127,8 +127,21 @@ def _evaluate(points, configs, fingerprints, pending, source: dict, checkpoint: 
                 record.fail(error)
         raise
     finally:
-        data.scene_pool.close()
+        for store in stores.values():
+            store.scene_pool.close()
     return [record.data for record in records]
+
+
+def labeled_test_sizes(modules: list[DenseRewardDataModule]) -> dict[int, DenseRewardDataModule]:
+    """One data module per test split size among the points' (test logs -> the first point's module of
+    it), labeled and open. The points share their training, so all else of their data is the same."""
+    stores = {}
+    for data in modules:
+        if data.job.test_logs not in stores:
+            data.prepare_data()
+            data.setup("test")
+            stores[data.job.test_logs] = data
+    return stores
 
 
 def main(argv: list[str]) -> None:

@@ -11,6 +11,9 @@ from flowr2a.config_utils import from_dict
 from flowr2a.sim.result import SCALAR_METRICS
 
 SPLITS = ("train", "val", "test")
+# The splits of the data config, labeled into one store; the test split is an evaluation knob
+# (`evaluation.test_scenes`) with a store of its own (`flowr2a.data.store_keys`).
+TRAINING_SPLITS = ("train", "val")
 
 
 @dataclass(frozen=True)
@@ -28,11 +31,10 @@ class DensityConfig:
 
 @dataclass(frozen=True)
 class DataConfig:
-    root: str = "data"  # stores live in <root>/dense_<fingerprint>
+    root: str = "data"  # stores live in <root>/dense_<fingerprint> (train, val) and <root>/test_<fingerprint>
     seed: int = 0  # world seed; the split name also enters every log's random stream
     train: SplitConfig = field(default_factory=lambda: SplitConfig(num_logs=250))
     val: SplitConfig = field(default_factory=lambda: SplitConfig(num_logs=25))
-    test: SplitConfig = field(default_factory=lambda: SplitConfig(num_logs=50))
     # GTRS labels normalise EP over the whole scored vocabulary ("batch"); the evaluation is pairwise.
     label_ep_normalisation: str = "batch"
     density: DensityConfig = field(default_factory=DensityConfig)
@@ -40,7 +42,7 @@ class DataConfig:
     verify_checksums: bool = True  # SHA-256 of every stored file when a store is opened
 
     def __post_init__(self):
-        for name in SPLITS:
+        for name in TRAINING_SPLITS:
             if getattr(self, name).num_logs < 1:
                 raise ValueError(f"data.{name}.num_logs={getattr(self, name).num_logs} must be >= 1")
         if self.label_ep_normalisation not in ("batch", "pairwise"):
@@ -57,14 +59,21 @@ class DataConfig:
                 f"data.density.bandwidth={bandwidth!r}; allowed: 'scott', 'silverman' or a positive number"
             )
 
-    def split(self, name: str) -> SplitConfig:
-        if name not in SPLITS:
-            raise ValueError(f"unknown split {name!r}; allowed: {list(SPLITS)}")
-        return getattr(self, name)
-
     @classmethod
     def from_dict(cls, data) -> DataConfig:
         return from_dict(cls, data, "data")
+
+
+def num_test_logs(test_scenes: int, frames_per_log: int) -> int:
+    """The logs of a test split of `test_scenes` scenes (`evaluation.test_scenes`): scenes come whole logs
+    at a time, so the count must be a multiple of the log's frames."""
+    if test_scenes < 1 or test_scenes % frames_per_log:
+        below = max(frames_per_log, test_scenes - test_scenes % frames_per_log)
+        raise ValueError(
+            f"evaluation.test_scenes={test_scenes} must be a positive multiple of world.log.frames_per_log="
+            f"{frames_per_log} (the test split takes whole logs), e.g. {below} or {below + frames_per_log}"
+        )
+    return test_scenes // frames_per_log
 
 
 @dataclass(frozen=True)

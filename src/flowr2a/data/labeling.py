@@ -8,7 +8,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from flowr2a.data.config import DataConfig
+from flowr2a.data.config import SPLITS, TRAINING_SPLITS, DataConfig
 from flowr2a.data.density import score_density
 from flowr2a.data.features import FeatureConfig, build_features
 from flowr2a.data.label_schema import encode
@@ -29,16 +29,25 @@ IDENTIFIER_DTYPES = {
 
 @dataclass(frozen=True)
 class LabelJob:
-    """Everything that determines the labels (its fingerprint names the store)."""
+    """Everything that determines the labels (its fingerprints name the stores, `flowr2a.data.store_keys`)."""
 
     world: WorldConfig
     sim: ScorerConfig
     features: FeatureConfig
     data: DataConfig
+    test_logs: int  # the test split's logs: evaluation.test_scenes / world.log.frames_per_log
 
     @property
     def label_scorer(self) -> ScorerConfig:
         return dataclasses.replace(self.sim, ep_normalisation=self.data.label_ep_normalisation)
+
+    def num_logs(self, split: str) -> int:
+        """The logs of `split`: the data config's for train and val, the evaluation's for test."""
+        if split == "test":
+            return self.test_logs
+        if split not in TRAINING_SPLITS:
+            raise ValueError(f"unknown split {split!r}; allowed: {list(SPLITS)}")
+        return getattr(self.data, split).num_logs
 
 
 def label_scene(scene: Scene, vocab: np.ndarray, job: LabelJob) -> dict[str, np.ndarray]:

@@ -1,12 +1,12 @@
-"""The labeling pipeline of one split and shard: find or create the store, build or check the vocabulary,
-label the shard's pending logs with a progress bar, publish the shard. No scheduler of its own: parallel
-shards are separate processes (a Hydra multirun with the joblib or submitit launcher, any job array), and
-within a process `num_workers` processes label logs side by side."""
+"""The labeling pipeline of one split and shard: find or create the split's store (the training store for
+train and val, a test store for test: `flowr2a.data.store_keys`), build or check the vocabulary, label the
+shard's pending logs with a progress bar, publish the shard. No scheduler of its own: parallel shards are
+separate processes (a Hydra multirun with the joblib or submitit launcher, any job array), and within a
+process `num_workers` processes label logs side by side."""
 
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import multiprocessing
 import os
 import time
@@ -18,33 +18,39 @@ import numpy as np
 from omegaconf import DictConfig, OmegaConf
 from tqdm import tqdm
 
-from flowr2a.data.config import DataConfig, ShardSpec
+from flowr2a.config_utils import whole_number
+from flowr2a.data.config import DataConfig, ShardSpec, num_test_logs
 from flowr2a.data.features import FeatureConfig, feature_specs
 from flowr2a.data.label_schema import TTC_TIME_MAX, label_specs
 from flowr2a.data.labeling import IDENTIFIER_DTYPES, LabelJob, label_log
 from flowr2a.data.shard_writer import ShardWriter
 from flowr2a.data.store import (
-    FORMAT_VERSION,
     SplitStore,
     differing_keys,
     ensure_manifest,
     ensure_sharding,
     open_shard,
     open_split,
-    store_path,
 )
 from flowr2a.data.store_files import StoreError, read_json
+from flowr2a.data.store_keys import store_configs, store_fingerprint, store_location
 from flowr2a.data.vocabulary import VocabConfig, build_vocabulary
-from flowr2a.data.vocabulary_file import load_vocabulary, save_vocabulary, vocabulary_fingerprint
+from flowr2a.data.vocabulary_file import (
+    load_vocabulary,
+    read_sidecar,
+    save_vocabulary,
+    vocabulary_fingerprint,
+)
 from flowr2a.file_io import exclusive, sha256_of
-from flowr2a.fingerprint import canonical, fingerprint
+from flowr2a.fingerprint import canonical
 from flowr2a.sim.config import ScorerConfig
 from flowr2a.sim.scorer import required_steps
-from flowr2a.world.config import WorldConfig, legacy_fingerprint_form
+from flowr2a.world.config import WorldConfig
 
 
 def job_from_config(cfg: DictConfig) -> tuple[LabelJob, VocabConfig]:
-    """The labeling job of a composed config (strict: unknown keys and bad values fail here)."""
+    """The labeling job of a composed config (strict: unknown keys and bad values fail here), the test
+    split's size from `evaluation.test_scenes`."""
 
     def node(key: str) -> dict:
         return OmegaConf.to_container(cfg[key], resolve=True)
@@ -52,35 +58,16 @@ def job_from_config(cfg: DictConfig) -> tuple[LabelJob, VocabConfig]:
     data_node = node("data")
     data_node["root"] = hydra.utils.to_absolute_path(str(data_node.get("root", DataConfig.root)))
     data = DataConfig.from_dict(data_node)
+    world = WorldConfig.from_dict(node("world"))
+    test_scenes = whole_number("evaluation.test_scenes", cfg.evaluation.test_scenes)
     job = LabelJob(
-        world=WorldConfig.from_dict(node("world")),
+        world=world,
         sim=ScorerConfig.from_dict(node("sim")),
         features=FeatureConfig.from_dict(node("features")),
         data=data,
+        test_logs=num_test_logs(test_scenes, world.log.frames_per_log),
     )
     return job, VocabConfig.from_dict(node("vocab"))
-
-
-VOCAB_REPORT_ONLY = ("holdout_split", "holdout_logs")  # coverage-report settings; they change no label
-
-
-def store_configs(job: LabelJob, vocab: VocabConfig) -> dict:
-    """What determines the stored content: not where the store lives, how it is read, or which held-out
-    logs the vocabulary's coverage report uses."""
-    data = dataclasses.replace(job.data, root="", verify_checksums=True)
-    vocab_content = {k: v for k, v in canonical(vocab).items() if k not in VOCAB_REPORT_ONLY}
-    return {
-        "format_version": FORMAT_VERSION,
-        "world": legacy_fingerprint_form(job.world),
-        "vocab": vocab_content,
-        "sim": job.label_scorer,
-        "features": job.features,
-        "data": data,
-    }
-
-
-def store_fingerprint(job: LabelJob, vocab: VocabConfig) -> str:
-    return fingerprint(**store_configs(job, vocab))
 
 
 def field_specs(job: LabelJob, vocab_size: int) -> dict[str, tuple[tuple[int, ...], np.dtype]]:
@@ -109,23 +96,41 @@ def validate_job(job: LabelJob) -> None:
 
 
 def ensure_vocabulary(path: Path, job: LabelJob, vocab_cfg: VocabConfig) -> np.ndarray:
-    """The store's vocabulary: built once by the first job (the others wait on the lock), then loaded."""
+    """The store's vocabulary: made once by the first job (the others wait on the lock), then loaded."""
     target = path / "vocabulary.npy"
     with exclusive(path / "store.lock"):
         if not target.exists():
             vocab_fp = vocabulary_fingerprint(job.world, vocab_cfg)
-            save_vocabulary(target, build_vocabulary(job.world, vocab_cfg), vocab_fp)
+            vocab = vocabulary_beside(path, vocab_fp)
+            if vocab is None:
+                vocab = build_vocabulary(job.world, vocab_cfg)
+            save_vocabulary(target, vocab, vocab_fp)
     return load_vocabulary(target, expected_size=vocab_cfg.size)
 
 
-def prepare_store(job: LabelJob, vocab_cfg: VocabConfig) -> tuple[Path, np.ndarray, str]:
+def vocabulary_beside(path: Path, vocab_fp: str) -> np.ndarray | None:
+    """The vocabulary of another store of the same root built from the same configs, if one has it: the
+    training store and each test store share one (deterministic in its configs, a copy equals a build,
+    which costs ~20 s at the default V = 1024 and more at the paper's). A file that does not check is
+    passed over."""
+    for other in sorted(path.parent.glob("*/vocabulary.npy")):
+        try:
+            if other.parent != path and read_sidecar(other).get("config_fingerprint") == vocab_fp:
+                return load_vocabulary(other)
+        except (OSError, ValueError):  # unreadable or corrupted: it is that store's problem, build anew
+            continue
+    return None
+
+
+def prepare_store(job: LabelJob, vocab_cfg: VocabConfig, split: str) -> tuple[Path, np.ndarray, str]:
+    """The store that holds `split`, created with its vocabulary and manifest if it is new."""
     validate_job(job)
-    fp = store_fingerprint(job, vocab_cfg)
-    path = store_path(job.data.root, fp)
+    fp = store_fingerprint(job, vocab_cfg, split)
+    path = store_location(job, vocab_cfg, split)
     vocab = ensure_vocabulary(path, job, vocab_cfg)
     manifest = {
         "fingerprint": fp,
-        "configs": canonical(store_configs(job, vocab_cfg)),
+        "configs": canonical(store_configs(job, vocab_cfg, split)),
         "vocabulary": {"size": len(vocab), "sha256": sha256_of(path / "vocabulary.npy")},
     }
     ensure_manifest(path, manifest)
@@ -196,9 +201,9 @@ def label_shard(
     shares worker processes between calls (else `num_workers` of them live for this call)."""
     if pool is not None and num_workers != 1:
         raise ValueError(f"num_workers={num_workers} and a pool: the pool's workers label; give one of them")
-    num_logs = job.data.split(split).num_logs
+    num_logs = job.num_logs(split)
     logs = shard.logs(num_logs)  # validates n against the split before any work
-    path, vocab, fp = prepare_store(job, vocab_cfg)
+    path, vocab, fp = prepare_store(job, vocab_cfg, split)
     ensure_sharding(path / split, num_logs, shard)
     writer = ShardWriter(path / split, shard, logs)
     if writer.is_finished():
@@ -239,19 +244,21 @@ def shard_problem(shard_dir: Path, specs: dict, fingerprint: str, checksum: bool
     return None
 
 
-def ensure_labeled(job: LabelJob, vocab_cfg: VocabConfig, splits, num_workers: int = 1) -> Path:
+def ensure_labeled(job: LabelJob, vocab_cfg: VocabConfig, splits, num_workers: int = 1) -> dict[str, Path]:
     """Label whatever is missing of `splits` in this process (every shard of the split's recorded sharding,
-    or one shard for a new split) — what a first training run calls before it loads data."""
-    path = store_path(job.data.root, store_fingerprint(job, vocab_cfg))
-    if labeled_already(path, splits):
-        return path  # read without a lock: a labeled store on read-only storage serves runs as it is
-    with LabelPool(num_workers) as pool:
-        for split in splits:
-            record = path / split / "sharding.json"
-            count = read_json(record, "sharding record")["num_shards"] if record.exists() else 1
-            for index in range(count):
-                label_shard(job, vocab_cfg, split, ShardSpec(index, count), pool=pool)
-    return path
+    or one shard for a new split) — what a first training run calls before it loads data. Returns each
+    split's store."""
+    paths = {split: store_location(job, vocab_cfg, split) for split in splits}
+    # Read without a lock: a labeled store on read-only storage serves runs as it is.
+    missing = [split for split in splits if not labeled_already(paths[split], [split])]
+    if missing:
+        with LabelPool(num_workers) as pool:
+            for split in missing:
+                record = paths[split] / split / "sharding.json"
+                count = read_json(record, "sharding record")["num_shards"] if record.exists() else 1
+                for index in range(count):
+                    label_shard(job, vocab_cfg, split, ShardSpec(index, count), pool=pool)
+    return paths
 
 
 def labeled_already(path: Path, splits) -> bool:
@@ -275,9 +282,10 @@ def available_cores() -> int:
 
 
 def open_store_split(job: LabelJob, vocab_cfg: VocabConfig, split: str) -> tuple[SplitStore, np.ndarray]:
-    """A labeled split of the store that `job` addresses, checked; a clear error if it is not complete."""
-    fp = store_fingerprint(job, vocab_cfg)
-    path = store_path(job.data.root, fp)
+    """A labeled split of the store that `job` addresses for it, checked; a clear error if it is not
+    complete."""
+    fp = store_fingerprint(job, vocab_cfg, split)
+    path = store_location(job, vocab_cfg, split)
     if not (path / "manifest.json").exists():
         raise StoreError(
             f"no store for this configuration at {path} (fingerprint {fp[:16]}); label it first: "
@@ -285,7 +293,7 @@ def open_store_split(job: LabelJob, vocab_cfg: VocabConfig, split: str) -> tuple
         )
     found = read_json(path / "manifest.json", "store manifest")
     if found.get("fingerprint") != fp:
-        keys = differing_keys(found.get("configs", {}), canonical(store_configs(job, vocab_cfg)))
+        keys = differing_keys(found.get("configs", {}), canonical(store_configs(job, vocab_cfg, split)))
         raise StoreError(
             f"{path / 'manifest.json'} has fingerprint {str(found.get('fingerprint'))[:16]}, this configuration "
             f"has {fp[:16]}; differing keys: {keys[:12]}"

@@ -1,6 +1,6 @@
 """The dataset store: one directory per labeling configuration, memory-mapped for training.
 
-    <root>/dense_<fingerprint[:16]>/
+    <root>/<prefix>_<fingerprint[:16]>/   dense_: the training data (train, val); test_: the test split
         manifest.json        fingerprint, the configs it was made from, the vocabulary's SHA-256
         vocabulary.npy       (V, 40, 3) float32 (+ vocabulary.json)
         <split>/sharding.json        the split's number of logs and shards, fixed by the first labeling run
@@ -27,8 +27,9 @@ from flowr2a.world.scene import Scene
 FORMAT_VERSION = 1
 
 
-def store_path(root: str | Path, fingerprint: str) -> Path:
-    return Path(root) / f"dense_{fingerprint[:16]}"
+def store_path(root: str | Path, fingerprint: str, prefix: str) -> Path:
+    """`prefix` names which store it is (`flowr2a.data.store_keys.STORE_PREFIXES`)."""
+    return Path(root) / f"{prefix}_{fingerprint[:16]}"
 
 
 def differing_keys(a: dict, b: dict, prefix: str = "") -> list[str]:

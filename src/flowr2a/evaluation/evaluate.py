@@ -80,16 +80,22 @@ def evaluate_points(
     pool: ScenePool | None = None,
     apply_knobs=None,
 ) -> list[EvaluationPoint]:
-    """Evaluate every point in one pass over `dataset` (their `evaluation.split` and `batch_size` must
-    agree); fills each point's `metrics` and `seconds`. `apply_knobs(model_knobs)` sets a point's model
-    inference knobs before it proposes (a baseline's `apply_inference_knobs`)."""
+    """Evaluate every point in one pass over `dataset` (their `evaluation.split`, `test_scenes` for the
+    test split, and `batch_size` must agree); fills each point's `metrics` and `seconds`.
+    `apply_knobs(model_knobs)` sets a point's model inference knobs before it proposes (a baseline's
+    `apply_inference_knobs`)."""
     if not points:
         raise ValueError("no evaluation points")
-    batch_size, splits = {p.evaluation.batch_size for p in points}, {p.evaluation.split for p in points}
-    if len(batch_size) > 1 or len(splits) > 1:
+    passes = {p.evaluation.one_pass for p in points}
+    if len(passes) > 1:
         raise ValueError(
-            "points evaluated in one pass must share evaluation.split and evaluation.batch_size; got splits "
-            f"{sorted(splits)} and batch sizes {sorted(batch_size)}"
+            "points evaluated in one pass must share evaluation.split, test_scenes (on the test split) and "
+            f"batch_size; got (split, test_scenes, batch_size) {sorted(passes, key=str)}"
+        )
+    split, test_scenes, batch_size = passes.pop()
+    if split == "test" and len(dataset) != test_scenes:  # a store of another test size was passed
+        raise ValueError(
+            f"evaluation.test_scenes={test_scenes}, but the test split given holds {len(dataset)} scenes"
         )
     if apply_knobs is not None and any(p.model_knobs is None for p in points):
         # A point without knobs would run with whatever the point before it set.
@@ -100,7 +106,7 @@ def evaluate_points(
     records: list[list[dict]] = [[] for _ in points]
     anchors: list[dict] = []
     scene_index: list[int] = []
-    loader = dataset.loader(batch_size.pop(), shuffle=False)
+    loader = dataset.loader(batch_size, shuffle=False)
     for batch in tqdm(loader, desc=f"evaluate {len(points)} point(s)", unit="batch"):
         start = time.perf_counter()
         features = model.encode_scene(batch)

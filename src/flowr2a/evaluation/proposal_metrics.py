@@ -34,6 +34,9 @@ QUALITY_METRICS = ("pdms", "epdms", "ep", "ttc")  # Table 3: per proposal count,
 @dataclass(frozen=True)
 class EvaluationConfig:
     split: str = "test"
+    # The test split's first scenes, whole logs of world.log.frames_per_log (`num_test_logs` checks the
+    # multiple): an inference knob, so a larger test split re-evaluates a trained model, never retrains it.
+    test_scenes: int = 200
     batch_size: int = 16  # scenes planned per batch
     proposal_counts: tuple[int, ...] = (1, 4)  # selection among the first k proposals, besides all of them
     latency_scenes: int = 8  # one-scene batches timed per component (Table 7); 0: no latency record
@@ -44,10 +47,18 @@ class EvaluationConfig:
                 f"evaluation.split={self.split!r} (allowed: {list(SPLITS)}), "
                 f"evaluation.batch_size={self.batch_size} (>= 1)"
             )
+        if self.test_scenes < 1:
+            raise ValueError(f"evaluation.test_scenes={self.test_scenes} must be >= 1")
         if any(k < 1 for k in self.proposal_counts):
             raise ValueError(f"evaluation.proposal_counts={list(self.proposal_counts)}: each must be >= 1")
         if self.latency_scenes < 0:
             raise ValueError(f"evaluation.latency_scenes={self.latency_scenes} must be >= 0")
+
+    @property
+    def one_pass(self) -> tuple:
+        """What points evaluated in one pass over a split share: the scenes they read (the split, and for
+        the test split its size: each size is a store of its own) and the batches they read them in."""
+        return self.split, self.test_scenes if self.split == "test" else None, self.batch_size
 
 
 def scene_metrics(

@@ -13,6 +13,7 @@ import statistics
 from omegaconf import DictConfig
 
 from flowr2a.tracking.run_store import RunStore
+from flowr2a.world.config import LogConfig
 
 PROCESS_SECONDS = (
     15.0  # start of a point-evaluation process: imports, store checks, checkpoint (measured: 10-20 s)
@@ -41,15 +42,14 @@ def training_key(cfg) -> tuple:
 
 def evaluation_key(cfg) -> tuple:
     split = _get(cfg, "evaluation.split", "test")
-    return tuple(
-        _get(cfg, k)
-        for k in (
-            "model.kind",
-            "sampling.num_proposals",
-            "evaluation.latency_scenes",
-            f"data.{split}.num_logs",
-        )
-    )
+    if split == "test":  # its scenes; a record from before the test split left `data`: its logs' scenes
+        frames = _get(cfg, "world.log.frames_per_log", LogConfig.frames_per_log)
+        legacy = _get(cfg, "data.test.num_logs")
+        size = _get(cfg, "evaluation.test_scenes", None if legacy is None else legacy * frames)
+    else:
+        size = _get(cfg, f"data.{split}.num_logs")
+    return (_get(cfg, "model.kind"), _get(cfg, "sampling.num_proposals"), _get(cfg, "evaluation.latency_scenes"),
+            split, size)  # fmt: skip
 
 
 class CostModel:

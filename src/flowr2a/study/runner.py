@@ -21,7 +21,8 @@ from tqdm import tqdm
 
 from flowr2a.app.build import build_data
 from flowr2a.data.config import SPLITS
-from flowr2a.data.pipeline import ensure_labeled, store_fingerprint
+from flowr2a.data.pipeline import ensure_labeled
+from flowr2a.data.store_keys import store_fingerprint
 from flowr2a.study.plan import StudyPlan, Task
 from flowr2a.tracking.run_dirs import new_run_id
 
@@ -39,14 +40,16 @@ class Running:
 
 def label_once(plan: StudyPlan, workers: int) -> None:
     """Label every store the plan's tasks read, before any task starts (parallel trainings would otherwise
-    label the same store side by side)."""
+    label the same store side by side): the training store of each task, the test store of each of its
+    points' test split sizes."""
     seen = set()
     for task in plan.tasks:
-        job, data, _, _ = build_data(task.configs[0])
-        key = store_fingerprint(job, data.vocab_cfg)
-        if key not in seen:
-            seen.add(key)
-            ensure_labeled(job, data.vocab_cfg, SPLITS, workers)
+        for cfg in task.configs:
+            job, data, _, _ = build_data(cfg)
+            missing = [s for s in SPLITS if store_fingerprint(job, data.vocab_cfg, s) not in seen]
+            seen.update(store_fingerprint(job, data.vocab_cfg, s) for s in missing)
+            if missing:
+                ensure_labeled(job, data.vocab_cfg, missing, workers)
 
 
 def task_command(task: Task, log_dir: Path, root: Path, threads: int) -> list[str]:

@@ -16,6 +16,7 @@ from omegaconf import DictConfig, OmegaConf
 from flowr2a.config_renames import RENAMED
 from flowr2a.fingerprint import fingerprint
 from flowr2a.planners import inference_model_keys
+from flowr2a.tracking.test_split_move import fingerprint_form
 from flowr2a.world.config import legacy_fingerprint_form
 
 TRAINING = (
@@ -65,8 +66,10 @@ def run_fingerprint(cfg: DictConfig) -> str:
 
 
 def fingerprints_of(cfg: DictConfig) -> dict[str, str]:
-    """Both fingerprints of a run, as its record names them, from one split of its knobs."""
-    training, inference = split_knobs(cfg)
+    """Both fingerprints of a run, as its record names them, from one split of its knobs. The test split's
+    size is hashed in the form the runs stored before it left `data` were (`test_split_move`); the knobs
+    themselves (`split_knobs`: the MLflow params) keep the size the run evaluated on."""
+    training, inference = fingerprint_form(*split_knobs(cfg))
     return {
         "training_fingerprint": fingerprint(training=training),
         "run_fingerprint": fingerprint(training=training, inference=inference),

@@ -1,5 +1,6 @@
 """The LightningDataModule of the dense action-reward dataset: labels whatever is missing (once, on the
-main process), then serves the train / val / test splits of the store that the configuration addresses.
+main process), then serves the train / val / test splits of the stores that the configuration addresses
+(the training store for train and val, the store of `evaluation.test_scenes` for test).
 
 Stage 2 (`flowr2a.training.stages`) reads other draws than stage 1: no decoder pairs, and
 `stage2_vocab_draws` vocabulary trajectories for the selector, over `stage2_scene_fraction` of the scenes.
@@ -54,7 +55,8 @@ class DenseRewardDataModule(L.LightningDataModule):
         self.batch_size, self.num_workers, self.label_workers = batch_size, num_workers, label_workers
         self.datasets: dict[str, DenseRewardDataset] = {}
         self.vocab = None
-        self.vocab_metrics: tuple[str, ...] = ()  # `vocab/<metric>` (B, V) in every batch (serve_vocab_labels)
+        # `vocab/<metric>` (B, V) in every batch (serve_vocab_labels)
+        self.vocab_metrics: tuple[str, ...] = ()
         self.scene_pool = ScenePool(label_workers)  # scores stage 2's online labels
 
     def teardown(self, stage: str) -> None:
