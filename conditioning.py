@@ -23,6 +23,7 @@ from flowr2a.app.build import build_data, labeled_splits, load_checkpoint
 from flowr2a.config_renames import exit_if_renamed
 from flowr2a.config_utils import from_dict, plain
 from flowr2a.evaluation.conditioning import ConditioningConfig, measure_fidelity
+from flowr2a.portable_paths import portable
 from flowr2a.reports.conditioning import scenes_in, write_report
 from flowr2a.training.planners import planner_kind
 
@@ -48,7 +49,7 @@ def main(cfg: DictConfig) -> None:
             module.model, data.datasets[conditioning.split], conditioning, sampling, job.sim, int(cfg.seed),
             data.scene_pool,
         )  # fmt: skip
-    about = (f"checkpoint {cfg.checkpoint}; CFG scale {sampling.cfg_scale:g}, K = {sampling.num_steps}; the other "
+    about = (f"checkpoint {portable(str(cfg.checkpoint))}; CFG scale {sampling.cfg_scale:g}, K = {sampling.num_steps}; the other "
              f"rewards {'at r_high' if conditioning.others == 'r_high' else 'null (the swept reward alone)'}")  # fmt: skip
     for path in write_report(records, directory, name, about):
         print(path)

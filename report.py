@@ -33,7 +33,7 @@ from flowr2a.reports.catalogue import PLANNERS, TABLES, param  # noqa: E402
 from flowr2a.reports.entries import FIGURES, report_grids  # noqa: E402
 from flowr2a.reports.evidence import EVIDENCE_DIR, used_records, write_evidence  # noqa: E402
 from flowr2a.reports.grid_points import grid_points  # noqa: E402
-from flowr2a.reports.results import GridResults  # noqa: E402
+from flowr2a.reports.results import GridResults, ResultsByGrid  # noqa: E402
 from flowr2a.reports.tables import latex, markdown  # noqa: E402
 from flowr2a.tracking.run_store import RunStore  # noqa: E402
 
@@ -183,12 +183,7 @@ def main(argv=None) -> None:
     store = RunStore(Path(args.root), args.evidence)  # every record read and checked first; corrupt: an error
     out = Path(args.out)
     previous = kept_rows(out / "README.md")
-    cache = {}
-
-    def results_of(grid: str) -> GridResults:
-        if grid not in cache:
-            cache[grid] = GridResults(store, grid_points(grid, args.overrides))
-        return cache[grid]
+    results_of = ResultsByGrid(store, args.overrides)
 
     wanted = [g for g in report_grids() if g in args.grids]
     if not any(r is not None for g in wanted for r in results_of(g).records.values()):
@@ -217,10 +212,11 @@ def main(argv=None) -> None:
     if any(g in args.grids for g in claim_grids):
         answers = [claims.answer(claim, results_of) for claim in claims.CLAIMS]
         (out / "claims.md").write_text(claims.markdown(answers))
-        entries.append(("claims.md", CLAIMS_ENTRY, "each paper claim: ours with CI, the paired difference "
-                        "and a verdict by a stated rule", claims_line(answers)))  # fmt: skip
+        entries.append(("claims.md", CLAIMS_ENTRY, "each paper claim: the mean difference with its CI (the seed as "
+                        "the unit), P(a > b) and ties, a verdict by a stated rule and after Holm's adjustment, "
+                        "and the seeds x test scenes each would need", claims_line(answers)))  # fmt: skip
     (out / "README.md").write_text(index(entries, args, previous))
-    written = write_evidence(used_records(cache.values()), args.evidence)
+    written = write_evidence(used_records(results_of.made.values()), args.evidence)
     print(f"{len(entries) - len(kept)} tables and figures -> {out} (from {len(store.records)} records; "
           f"{written} runs written to the evidence {args.evidence})")  # fmt: skip
     for line in kept:
@@ -250,8 +246,9 @@ def report_entries(args, results_of, store: RunStore):
 
 
 def claims_line(answers) -> str:
-    verdicts = [a.verdict for a in answers]
-    return ", ".join(f"{verdicts.count(v)} {v}" for v in dict.fromkeys(verdicts))
+    adjusted = claims.with_holm(answers)
+    return (f"{claims.verdict_counts(a.verdict for a in answers)}; after Holm: "
+            f"{claims.verdict_counts(a.holm or a.verdict for a in adjusted)}")  # fmt: skip
 
 
 if __name__ == "__main__":

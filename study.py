@@ -4,12 +4,15 @@ python study.py paper                       # the paper report: every grid of re
 python study.py paper --only table4,cfg     # a subset of its entries (grid names)
 python study.py paper --dry-run             # what would run, and its estimated cost from finished runs
 python study.py paper --jobs 2 -- data=paper vocab=paper   # overrides after -- apply to every run
+python study.py paper --plan [--half-width 1]   # the seeds x test scenes each claim needs, and their cost
 
 The data is labeled once; trainings run first, `--jobs` side by side with cores / jobs torch threads each;
 each trained model's inference-only points then run in one process per model (one pass over the split).
-What a finished run already has is skipped, a cut-off training resumes: run the command again after a
-stop. One progress bar shows the estimated seconds done and left; every task logs to
-<tracking.root>/study/logs/.
+What a finished run already has is skipped — in the run store or in the report's committed evidence
+(`<out>/evidence`), so a study grows across machines and sessions: adding seeds to a grid runs only the new
+seeds — and a cut-off training resumes: run the command again after a stop. Costs are estimated from the
+recorded seconds of finished runs (the evidence's included). One progress bar shows the estimated seconds
+done and left; every task logs to <tracking.root>/study/logs/.
 """
 
 from __future__ import annotations
@@ -21,11 +24,26 @@ from pathlib import Path
 
 from flowr2a.config_renames import exit_if_renamed
 from flowr2a.data.pipeline import available_cores
+from flowr2a.reports import claims
+from flowr2a.reports.evidence import EVIDENCE_DIR
+from flowr2a.reports.results import ResultsByGrid
 from flowr2a.study.plan import STUDIES, plan_study, study_grids
 from flowr2a.study.runner import label_once, run_plan
 from flowr2a.tracking.run_store import RunStore
 
 ROOT = Path(__file__).resolve().parent
+
+
+def half_widths(value: str) -> tuple[float, ...]:
+    try:
+        widths = tuple(float(v) for v in value.split(","))
+    except ValueError:
+        widths = ()
+    if not widths or not all(0 < w < 100 for w in widths):
+        raise argparse.ArgumentTypeError(
+            f"{value!r}: comma-separated half-widths in points, each in (0, 100)"
+        )
+    return widths
 
 
 def positive(value: str) -> int:
@@ -48,6 +66,15 @@ def arguments(argv=None) -> argparse.Namespace:
     parser.add_argument("--out", default="reports/paper", help="where the report goes")
     parser.add_argument("--dry-run", action="store_true", help="list what would run and its estimated cost")
     parser.add_argument("--no-report", action="store_true", help="run the grids only")
+    parser.add_argument(
+        "--plan",
+        action="store_true",
+        help="print each claim's power plan (seeds x test scenes, cost) and stop",
+    )
+    parser.add_argument(
+        "--half-width", type=half_widths, default=claims.HALF_WIDTHS,
+        help="comma-separated CI half-widths in points the plan prices (default 1,2)",
+    )  # fmt: skip
     args = parser.parse_args(argv[:split])
     args.overrides = argv[split + 1 :]
     exit_if_renamed(args.overrides)
@@ -66,6 +93,18 @@ def describe(plan) -> str:
     return "\n".join(lines)
 
 
+def power_plan(store: RunStore, overrides: list[str], widths: tuple[float, ...]) -> str:
+    """Each claim's variance components and the seeds x test scenes its CI half-widths need (claims.md's
+    power section, from the same runs)."""
+    results_of = ResultsByGrid(store, overrides)
+    answers = [claims.answer(claim, results_of) for claim in claims.CLAIMS]
+    lines = claims.power_lines(answers, widths)
+    unanswered = [f"  {a.claim.text}: {a.verdict}" for a in answers if a.components is None]
+    if unanswered:
+        lines += ["", "Not planned (no runs, or no per-scene metrics, to estimate from):", *unanswered]
+    return "\n".join(lines).strip() + "\n"
+
+
 def main(argv=None) -> int:
     args = arguments(argv)
     jobs = args.jobs or available_cores()
@@ -74,8 +113,12 @@ def main(argv=None) -> int:
     except ValueError as error:
         raise SystemExit(str(error)) from None
     root = Path(args.root).resolve()
+    store = RunStore(root, Path(args.out) / EVIDENCE_DIR)  # what the committed evidence holds is done
+    if args.plan:
+        print(power_plan(store, args.overrides, args.half_width))
+        return 0
     base = [*args.overrides, f"tracking.root={root}"]
-    plan = plan_study(grids, base, RunStore(root))
+    plan = plan_study(grids, base, store)
     print(describe(plan))
     if args.dry_run:
         return 0

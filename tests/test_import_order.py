@@ -13,7 +13,7 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGE = ROOT / "src" / "flowr2a"
 # Earlier first. Plain helpers and the planner registry (plain data) sit below everything.
 LAYERS = (
-    ("config_utils", "config_renames", "fingerprint", "file_io", "planners"),
+    ("config_utils", "config_renames", "fingerprint", "file_io", "portable_paths", "planners"),
     ("world",),
     ("sim",),
     ("data",),

@@ -50,10 +50,11 @@ def write(
     planner: str = "flowr2a",
     training=None,
     scenes=None,
+    proposals: int = 64,
 ) -> None:
     """A run record of `point` whose every score is `pdms`; with `scenes` (S,), its per-scene metrics too."""
     metrics = {f"selected@{k}/{m}": pdms for k in ("all", "1", "4") for m in SCORES}
-    metrics |= {"proposals/pdms_mean": pdms - 0.1, "proposals/pdms_std": 0.2, "proposals/count": 64.0,
+    metrics |= {"proposals/pdms_mean": pdms - 0.1, "proposals/pdms_std": 0.2, "proposals/count": float(proposals),
                 "latency/total_ms": 10.0 + point.seed}  # fmt: skip
     record = {"run_id": name, "status": status, "started": name,
               "training_fingerprint": "t" if scenes is None else point.training_fingerprint,
@@ -68,6 +69,9 @@ def write(
         np.savez(root / name / "scene_metrics.npz", scene_index=np.arange(len(scenes)), **columns)
         record["scene_metrics"] = "scene_metrics.npz"
     (root / name / "run.json").write_text(json.dumps(record))
+
+
+TABLE1_PROPOSALS = {"default": 60, "transfuser": 1, "hydra_mdp": 60, "diffusiondrive": 20, "ipad": 64}
 
 
 @pytest.fixture(scope="module")
@@ -87,7 +91,8 @@ def store(tmp_path_factory):
         reused = model == "default" and point.seed == 0
         training = {"status": "reused", "from_run": "elsewhere", "seconds": 0.0} if reused else None
         planner = "flowr2a" if model == "default" else model
-        write(root, f"t1_{i:02d}", point, "done", 0.7 + 0.01 * point.seed, planner, training)
+        write(root, f"t1_{i:02d}", point, "done", 0.7 + 0.01 * point.seed, planner, training,
+              proposals=TABLE1_PROPOSALS[model])  # fmt: skip
     other = grid_points("table4")[0]
     write(root, "elsewhere", other, "done", 0.5, training={"status": "trained", "seconds": 500.0})
     return root
@@ -177,7 +182,8 @@ def test_a_report_of_named_grids_keeps_the_other_entries(store, reported, tmp_pa
     kept = (out / "table4a_reward_granularity.md").read_text()
     rerun = tmp_path / "rerun_store"  # table1 only, every run scoring 0.6 now
     for i, point in enumerate(grid_points("table1")):
-        write(rerun, f"r1_{i:02d}", point, "done", 0.6, planner=dict(point.params)["model"])
+        model = dict(point.params)["model"]
+        write(rerun, f"r1_{i:02d}", point, "done", 0.6, planner=model, proposals=TABLE1_PROPOSALS[model])
     nowhere = tmp_path / "no_evidence"
     args = ["--out", str(out), "--no-qualitative", "--grids", "table1", "--evidence", str(nowhere)]
     report.main(["--root", str(rerun), *args])
@@ -271,23 +277,23 @@ def test_cells_of_runs_with_per_scene_metrics_show_a_ci_over_seeds_and_scenes(tm
 
 
 # ------------------------------------------------------------------ paired statistics, claims, evidence
-def test_a_paired_difference_finds_a_constant_gain_and_its_probability_of_improvement():
-    from flowr2a.reports.statistics import paired_difference, probability_of_improvement
+def test_a_difference_finds_a_constant_gain_paired_and_apart():
+    from flowr2a.reports.statistics import difference, probability_of_improvement
 
     rng = np.random.default_rng(0)
     b = rng.random((3, 80))  # (seeds, scenes)
     a = b + 0.05
-    same = paired_difference(a, b, seeds_paired=True)
+    same = difference(a, b, seeds_paired=True)  # seed i is one draw on both sides: the gain is exact
     assert same.mean == pytest.approx(0.05) and same.low == pytest.approx(0.05) == pytest.approx(same.high)
-    assert same.p_improvement == 1.0  # every scene, every seed
-    apart = paired_difference(a, b, seeds_paired=False)  # other models: a seed index pairs nothing
+    assert same.p_improvement == 1.0 and same.ties == 0.0  # every scene, every seed
+    apart = difference(a, b, seeds_paired=False)  # other models: a seed index pairs nothing
     assert apart.mean == pytest.approx(0.05) and apart.low < 0.05 < apart.high
     assert 0.5 < apart.p_improvement < 1.0
     assert probability_of_improvement(b, b) == pytest.approx(0.5)
-    with pytest.raises(ValueError, match="same scenes"):
-        paired_difference(a, b[:, :10], seeds_paired=False)
+    with pytest.raises(ValueError, match="same"):
+        difference(a, b[:, :10], seeds_paired=False)
     with pytest.raises(ValueError, match="same seeds"):
-        paired_difference(a, b[:2], seeds_paired=True)
+        difference(a, b[:2], seeds_paired=True)
 
 
 @pytest.mark.parametrize(
@@ -296,12 +302,30 @@ def test_a_paired_difference_finds_a_constant_gain_and_its_probability_of_improv
      ("greater", -1.0, 2.0, "inconclusive"), ("equivalent", -0.8, 0.9, "reproduced"),
      ("equivalent", 1.2, 3.0, "contradicted"), ("equivalent", -0.5, 1.5, "inconclusive")],
 )  # fmt: skip
-def test_a_claims_verdict_follows_the_ci_of_its_difference(kind, low, high, expected):
-    from flowr2a.reports.claims import CLAIMS, verdict
-    from flowr2a.reports.statistics import Difference
+def test_a_claims_verdict_follows_the_ci_of_its_difference_and_its_p_value_agrees(kind, low, high, expected):
+    from scipy import stats
+
+    from flowr2a.reports.claims import CLAIMS, p_value, verdict
+    from flowr2a.reports.statistics import Interval
 
     claim = next(c for c in CLAIMS if c.kind == kind)
-    assert verdict(claim, Difference((low + high) / 2, low, high, 0.5, False)) == expected
+    df = 4.0
+    interval = Interval((low + high) / 2, (high - low) / 2 / stats.t.ppf(0.975, df), df, True)
+    assert (interval.low, interval.high) == pytest.approx((low, high))
+    assert verdict(claim, interval) == expected
+    assert (p_value(claim, interval) < 0.05) == (expected != "inconclusive")
+
+
+def test_holm_keeps_only_the_verdicts_that_survive_the_family():
+    from dataclasses import replace
+
+    from flowr2a.reports.claims import CLAIMS, Answer, with_holm
+
+    claims = [c for c in CLAIMS if c.kind == "greater"][:3]
+    answers = [replace(Answer(c, v), p_value=p) for c, v, p in
+               zip(claims, ["reproduced", "reproduced", "inconclusive"], [0.001, 0.03, 0.4])]  # fmt: skip
+    # Holm: 3 x 0.001 < 0.05 stays; max(3 x 0.001, 2 x 0.03) = 0.06 does not
+    assert [a.holm for a in with_holm(answers)] == ["reproduced", "inconclusive", "inconclusive"]
 
 
 @pytest.fixture(scope="module")
@@ -328,7 +352,8 @@ def test_each_claim_is_answered_from_the_per_scene_metrics_by_its_rule(scene_sto
     answers = {c.text: answer(c, results_of) for c in CLAIMS}
     top = answers["Table 4a: per-timestep rewards beat sub-rewards (single proposal)"]
     assert top.verdict == "reproduced" and top.difference.mean == pytest.approx(10.0)
-    assert top.difference.low > 0 and top.seeds == (3, 3) and not top.difference.seeds_paired
+    assert top.difference.low > 0 and top.seeds == (3, 3) and top.difference.seeds_paired  # seeds 0-2 both
+    assert not top.same_models and top.p_value < 0.05 and top.components.paired
     assert top.difference.p_improvement > 0.5
     tie = answers["Table 4a: sub-rewards beat the score alone (single proposal)"]
     assert tie.verdict == "inconclusive" and tie.difference.mean == pytest.approx(0.0)
@@ -393,3 +418,130 @@ def test_every_claim_side_names_one_setting_of_its_grid_and_the_study_runs_those
                 dict(_setting(GridResults(empty, grid_points(side.grid)), side)).items()
                 >= side.params.items()
             )
+
+
+# ----------------------------------------------------------------------- evidence a stranger can audit
+def test_no_committed_report_names_a_folder_of_the_machine_that_made_it():
+    import re
+
+    pattern = re.compile(r"/(work|home|tmp|root)/")
+    found = [
+        str(path.relative_to(ROOT))
+        for path in (ROOT / "reports").rglob("*")
+        if path.suffix in (".md", ".tex", ".json", ".csv", ".txt") and pattern.search(path.read_text())
+    ]
+    assert not found
+
+
+def test_a_committed_record_keeps_no_absolute_path_and_the_index_names_revisions_and_twins(tmp_path):
+    from flowr2a.portable_paths import REPOSITORY
+    from flowr2a.reports.evidence import evidence_record, write_evidence
+
+    store = tmp_path / "store"
+    point = grid_points("table4")[0]
+    for name, dirty, scenes in (("a_old_with_scenes", True, np.arange(4.0)), ("b_new_without", False, None)):
+        write(store, name, point, "done", 0.5, scenes=scenes)
+        path = store / name / "run.json"
+        record = json.loads(path.read_text()) | {
+            "git": {"revision": "0123456789abcdef", "dirty": dirty},
+            "command": ["/root/.pyenv/versions/3.11.7/bin/python", str(REPOSITORY / "train.py"), "-m"],
+            "overrides": ["tracking.root=/work/other_checkout/outputs/runs"],
+        }
+        record["training"]["checkpoint"] = f"/home/u/flowr2a/outputs/runs/{name}/checkpoints/last.ckpt"
+        path.write_text(json.dumps(record))
+    runs = RunStore(store)
+    committed = json.loads(evidence_record(runs.records[0]))
+    assert committed["command"] == ["python", "train.py", "-m"]
+    assert committed["overrides"] == ["tracking.root=outputs/runs"]
+    assert committed["training"]["checkpoint"] == "outputs/runs/a_old_with_scenes/checkpoints/last.ckpt"
+    # one record per run fingerprint: per-scene metrics first, though older and dirty
+    assert runs.chosen_runs()[point.run_fingerprint]["run_id"] == "a_old_with_scenes"
+    write_evidence(runs.records, tmp_path / "evidence")
+    index = (tmp_path / "evidence" / "README.md").read_text()
+    row = next(line for line in index.splitlines() if line.startswith("| b_new_without"))
+    assert "01234567" in row and "| no |" in row and "a_old_with_scenes, which cells take" in row
+    assert "1 of them ran from a working tree with uncommitted changes" in index
+
+
+def test_the_chosen_run_prefers_a_clean_tree_then_the_latest(tmp_path):
+    point = grid_points("table4")[0]
+    for name, dirty in (("r1", False), ("r2", True), ("r3", False)):
+        write(tmp_path, name, point, "done", 0.5, scenes=np.arange(3.0))
+        path = tmp_path / name / "run.json"
+        path.write_text(json.dumps(json.loads(path.read_text()) | {"git": {"revision": "x", "dirty": dirty}}))
+    assert RunStore(tmp_path).chosen_runs()[point.run_fingerprint]["run_id"] == "r3"
+
+
+def test_a_cell_of_dirty_or_mixed_revision_runs_says_so(tmp_path):
+    from flowr2a.reports.catalogue import TABLES
+    from flowr2a.reports.provenance import LEGEND
+    from flowr2a.reports.tables import markdown
+
+    for i, point in enumerate(grid_points("table4")):
+        write(tmp_path, f"r{i:02d}", point, "done", 0.7, scenes=np.full(5, 0.7) + 0.01 * np.arange(5))
+        path = tmp_path / f"r{i:02d}" / "run.json"
+        mixed = dict(point.params)["cell"] == "reward_sub_rewards"
+        git = {"revision": f"rev{point.seed if mixed else 0}", "dirty": mixed and point.seed == 1}
+        path.write_text(json.dumps(json.loads(path.read_text()) | {"git": git}))
+    spec = next(t for t in TABLES if t.name.startswith("table4a"))
+    table = markdown(spec, GridResults(RunStore(tmp_path), grid_points("table4")))
+    pdms = next(line for line in table.splitlines() if line.startswith("| PDMS"))
+    score_only, sub_rewards = pdms.split("|")[2:4]
+    assert "†" not in score_only and "‡" not in score_only and sub_rewards.strip().endswith("†‡")
+    assert LEGEND in table
+
+
+def test_a_planner_row_names_the_proposals_its_runs_chose_among():
+    from flowr2a.reports.catalogue import planner_label
+
+    assert planner_label((("model", "default"),)) == "FlowR2A (N=60)"  # the registry's, with no run
+    runs = [{"metrics": {"proposals/count": 64.0}}] * 3
+    assert planner_label((("model", "default"),), runs) == "FlowR2A (N=64)"
+    assert planner_label((("model", "hydra_mdp"),), runs) == "Hydra-MDP (V)"  # it picks from the vocabulary
+
+
+def test_the_power_plan_buys_seeds_for_the_seed_term_and_scenes_for_the_scene_term():
+    from flowr2a.reports.power import Components, Prices, plan
+
+    prices = Prices(training_seconds=100.0, evaluation_seconds_per_scene=0.1, checkpoints_here=True)
+    seeds_bound = Components(True, (9.0,), (1.0,), 0.0)  # sigma_seed 3: no test split helps
+    scenes_bound = Components(True, (0.0,), (0.0,), 400.0)  # sigma_scene 20: seeds do not help
+    seeded = plan(seeds_bound, 1.0, prices, have_seeds=3, have_scenes=200)
+    assert seeded.scenes == 200 and seeded.seeds > 30 and seeded.half_width <= 1.0
+    assert seeds_bound.half_width(seeded.seeds - 1, 200) > 1.0  # the fewest seeds that reach it
+    assert seeded.training_seconds == pytest.approx(100.0 * (seeded.seeds - 3))
+    scened = plan(scenes_bound, 1.0, prices, have_seeds=3, have_scenes=200)
+    assert scened.seeds == 3 and scened.scenes >= 2000 and scened.training_seconds == 0.0
+    assert scened.evaluation_seconds == pytest.approx(0.1 * scened.scenes * 3)  # every seed on the new split
+    far = plan(Components(True, (1e6,), (0.0,), 0.0), 0.01, prices, 3, 200)
+    assert far.seeds is None  # beyond MAX_SEEDS: said, not guessed
+
+
+def test_study_plan_prints_each_claims_components_and_its_plan(scene_store):
+    import study
+
+    text = study.power_plan(RunStore(scene_store), [], (1.0, 2.0))
+    row = next(line for line in text.splitlines() if line.startswith("| Table 4a: per-timestep"))
+    assert "| paired |" in row and "±1:" not in row and " x " in row
+    assert (
+        "Not planned" in text
+        and "Table 1: FlowR2A (60 proposals) beats the scoring planner Hydra-MDP: missing" in text
+    )
+
+
+def test_the_verdicts_depend_on_no_random_seed_of_the_analysis(scene_store):
+    """The intervals are closed-form: the claims read the same whatever state the random generators are in
+    (the committed report's bootstrap flipped a verdict with its own seed)."""
+    import random
+
+    from flowr2a.reports.claims import CLAIMS, answer, markdown
+
+    def results_of(grid: str) -> GridResults:
+        return GridResults(RunStore(scene_store), grid_points(grid))
+
+    texts = set()
+    for seed in (0, 1, 2):
+        np.random.seed(seed)
+        random.seed(seed)
+        texts.add(markdown([answer(c, results_of) for c in CLAIMS]))
+    assert len(texts) == 1

@@ -116,3 +116,26 @@ def test_a_fresh_process_builds_a_grid_point_that_uses_a_resolver(tmp_path):
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=300)
     assert result.returncode == 0, result.stderr[-2000:]
     assert result.stdout.strip().splitlines()[-1] == "0.85"
+
+
+def test_the_committed_evidence_is_done_and_new_seeds_run_alone(study, tiny_data, tmp_path):
+    """A fresh clone has no run store, only the report's evidence: a point whose run fingerprint is there is
+    done, its recorded seconds price the rest, and a grid grown by a seed plans that seed only."""
+    import shutil
+
+    from flowr2a.study.plan import plan_study
+
+    root, _, _ = study
+    evidence = tmp_path / "evidence"
+    for record in RunStore(root).records:
+        shutil.copytree(record["dir"], evidence / record["run_id"])
+    store = RunStore(tmp_path / "no_store", evidence)
+    base = [f"data.root={tiny_data}", *TINY_SINGLE, f"tracking.root={tmp_path / 'no_store'}"]
+    same = plan_study(("cfg",), [*base, "seed=0"], store)
+    assert len(same.done) == 7 and not same.tasks
+    grown = plan_study(("cfg",), [*base, "seed=0,1"], store)
+    assert len(grown.done) == 7 and {p.seed for t in grown.tasks for p in t.points} == {1}
+    assert [len(t.points) for t in grown.trainings] == [1] and sum(
+        len(t.points) for t in grown.evaluations
+    ) == 6
+    assert all(t.estimated_from.startswith("recorded") for t in grown.tasks)

@@ -1,8 +1,11 @@
+# ruff: noqa: RUF001  (σ and ρ are the report's symbols)
 """The paper's claims, each answered from the run store by a stated rule: `reports/paper/claims.md`.
 
-A claim compares two sides — a metric of one grid setting against a metric of another (or the same) —
-scene by scene on the same test scenes (`statistics.paired_difference`), x 100 as the tables print it.
-The verdict follows from the difference's 95 % CI alone, never from a judgement:
+A claim compares two sides — a metric of one grid setting against a metric of another (or the same) — on
+the same test scenes, x 100 as the tables print it, with the trained model (the seed) as the unit
+(`statistics`). Where both sides ran the same seed list the verdict uses the seed-paired interval (seed i's
+two runs share every random draw the seed sets, so their difference is one observation), the independent
+interval printed beside it; otherwise the independent one. The verdict follows from that 95 % CI alone:
 
 - `greater` (the paper says side a beats side b): *reproduced* where the CI lies above 0, *contradicted*
   where it lies below 0, *inconclusive* otherwise;
@@ -10,19 +13,27 @@ The verdict follows from the difference's 95 % CI alone, never from a judgement:
   where the CI lies inside [-margin, margin], *contradicted* where it lies wholly outside, *inconclusive*
   otherwise;
 - *missing* where a side has no run, *no per-scene data* where its runs stored no per-scene metrics.
+
+Each verdict is also a test at the 5 % level (the CI excludes 0, or lies inside the margin, exactly when its
+p-value is below 0.05; `p_value`), and the *Holm* column adjusts those p-values over the family of every
+claim answered here, so that the chance of any false reproduced-or-contradicted among them stays at 5 %.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
+from pathlib import Path
 
 import numpy as np
 
-from flowr2a.reports.results import GridResults
-from flowr2a.reports.statistics import Difference, paired_difference, scenes_for_half_width
+from flowr2a.reports.power import MAX_SEEDS, SCENE_LADDER, Components, Plan, Prices, components_of, plan
+from flowr2a.reports.provenance import Provenance
+from flowr2a.reports.results import Cell, GridResults, cost_value, trained_by
+from flowr2a.reports.statistics import CONFIDENCE, Difference, Interval, difference, holm
 
 KINDS = ("greater", "equivalent")
-TARGET_HALF_WIDTH = 1.0  # points: the CI half-width the test split is sized for (the issue's power target)
+HALF_WIDTHS = (1.0, 2.0)  # points: the CI half-widths the power plan prices (the issue's targets)
+ALPHA = 1 - CONFIDENCE
 
 
 @dataclass(frozen=True)
@@ -105,8 +116,12 @@ class Answer:
     difference: Difference | None = None
     seeds: tuple[int, int] = (0, 0)  # seeds found per side
     scenes: int = 0  # test scenes compared
-    scene_half_width: float | None = None  # CI half-width over the scenes alone (`scenes_for_half_width`)
-    scenes_needed: int | None = None  # test scenes that bring it to TARGET_HALF_WIDTH
+    same_models: bool = False  # both sides evaluate the same trained models (an inference-only change)
+    p_value: float | None = None  # of the verdict's test (`p_value`)
+    holm: str | None = None  # the verdict after Holm's adjustment over the claims answered (`with_holm`)
+    provenance: Provenance | None = None
+    components: Components | None = None  # of the design the verdict uses (the power plan's input)
+    prices: Prices | None = None
 
 
 def claim_grids() -> tuple[str, ...]:
@@ -125,18 +140,51 @@ def answer(claim: Claim, results_of) -> Answer:
     if any(c.scenes is None for c in cells) or cells[0].scenes.shape[1] != cells[1].scenes.shape[1]:
         return Answer(claim, "no per-scene data", *means, seeds=seeds)
     a, b = cells[0].scenes, cells[1].scenes
-    difference = paired_difference(a, b, seeds_paired=_same_models(sides, settings))
-    half, needed = scenes_for_half_width(a, b, TARGET_HALF_WIDTH)
-    return Answer(claim, verdict(claim, difference), *means, difference, seeds, a.shape[1], half, needed)
+    paired = cells[0].seeds == cells[1].seeds and len(cells[0].seeds) > 1
+    found = difference(a, b, seeds_paired=paired)
+    same = _same_models(cells)
+    return Answer(
+        claim, verdict(claim, found.interval), *means, found, seeds, a.shape[1], same,
+        p_value(claim, found.interval), None, cells[0].provenance + cells[1].provenance,
+        components_of(a, b, paired), prices_of(cells, sides, same),
+    )  # fmt: skip
 
 
-def verdict(claim: Claim, difference: Difference) -> str:
-    low, high = difference.low, difference.high
+def verdict(claim: Claim, interval: Interval) -> str:
+    low, high = interval.low, interval.high
     if claim.kind == "greater":
         return "reproduced" if low > 0 else "contradicted" if high < 0 else "inconclusive"
     if -claim.margin <= low and high <= claim.margin:
         return "reproduced"
     return "contradicted" if low > claim.margin or high < -claim.margin else "inconclusive"
+
+
+def p_value(claim: Claim, interval: Interval) -> float:
+    """The two-sided p-value of the verdict's test, below 0.05 exactly when the 95 % CI decides: for a
+    `greater` claim the t test of a - b = 0; for an `equivalent` one the smaller of two one-sided pairs,
+    lying inside the margin (TOST) or wholly outside it, each doubled to match the two-sided CI."""
+    if claim.kind == "greater":
+        return min(1.0, 2 * min(interval.p_above(0.0), interval.p_below(0.0)))
+    m = claim.margin
+    inside = max(interval.p_above(-m), interval.p_below(m))
+    outside = min(interval.p_above(m), interval.p_below(-m))
+    return min(1.0, 2 * min(inside, outside))
+
+
+def with_holm(answers: list[Answer]) -> list[Answer]:
+    """The answers with their Holm-adjusted verdicts, the family being every claim answered with data."""
+    tested = [i for i, a in enumerate(answers) if a.p_value is not None]
+    adjusted = dict(zip(tested, holm([answers[i].p_value for i in tested])))
+    return [
+        a if i not in adjusted else _replace(a, holm=a.verdict if adjusted[i] < ALPHA else "inconclusive")
+        for i, a in enumerate(answers)
+    ]
+
+
+def _replace(answer_: Answer, **fields) -> Answer:
+    from dataclasses import replace
+
+    return replace(answer_, **fields)
 
 
 def _setting(results: GridResults, side: Side) -> tuple:
@@ -150,75 +198,166 @@ def _setting(results: GridResults, side: Side) -> tuple:
     return matches[0]
 
 
-def _same_models(sides, settings) -> bool:
+def _same_models(cells: list[Cell]) -> bool:
     """Whether each seed's run on both sides evaluates the same trained model (an inference-only change)."""
-    fingerprints = [
-        [
-            r["training_fingerprint"]
-            for p, r in results.records.items()
-            if p.params == setting and r is not None
-        ]
-        for (results, _), setting in zip(sides, settings)
-    ]
-    return fingerprints[0] == fingerprints[1] and len(fingerprints[0]) > 0
+    models = [[r["training_fingerprint"] for r in cell.runs] for cell in cells]
+    return models[0] == models[1] and len(models[0]) > 0
 
 
+def prices_of(cells: list[Cell], sides, same_models: bool) -> Prices:
+    """What one more seed of the claim costs, from its runs: the median training seconds of each side's
+    model (one model where the sides share it) and the median evaluation seconds per test scene of each."""
+    trainings, evaluations, here = [], [], []
+    for cell, (results, _) in zip(cells, sides):
+        runs = cell.runs
+        trainings.append(_median([cost_value(r, "cost/training_seconds", results.runs) for r in runs]))
+        scenes = cell.scenes.shape[1]
+        evaluations.append(
+            _median([cost_value(r, "cost/evaluation_seconds", results.runs) for r in runs]) / scenes
+        )
+        here += [_checkpoint_here(trained_by(r, results.runs)) for r in runs]
+    training = trainings[0] if same_models else sum(trainings)
+    return Prices(training, sum(evaluations), all(here))
+
+
+def _median(values) -> float:
+    values = [float(v) for v in values if v is not None]
+    return float(np.median(values)) if values else 0.0
+
+
+def _checkpoint_here(record: dict | None) -> bool:
+    checkpoint = ((record or {}).get("training") or {}).get("checkpoint")
+    return bool(checkpoint) and Path(checkpoint).is_file()
+
+
+# ---------------------------------------------------------------------------------------------- claims.md
 def markdown(answers: list[Answer]) -> str:
-    counts = {v: sum(a.verdict == v for a in answers) for v in dict.fromkeys(a.verdict for a in answers)}
+    answers = with_holm(answers)
     lines = [
         "# The paper's claims, answered",
         "",
-        "Each claim compares side a with side b on the same test scenes (PDMS-type scores x 100). "
-        "Difference: mean of a - b and its 95 % CI (bootstrap over test scenes, and over seeds: together where "
-        "both sides evaluate the same models, independently otherwise); P(a > b): rliable's probability of "
-        "improvement over scenes. Verdict rule (`flowr2a/reports/claims.py`): a `greater` claim is reproduced "
-        "when the CI lies above 0, contradicted when below 0; an `equivalent` claim (saturation) is reproduced "
-        "when the CI lies inside ±margin and contradicted when wholly outside; otherwise inconclusive.",
+        "Each claim compares side a with side b on the same test scenes (PDMS-type scores x 100), the trained "
+        "model (the seed) being the unit: `flowr2a/reports/statistics.py` and `claims.py` hold the method.",
         "",
-        "Verdicts: " + ", ".join(f"{n} {v}" for v, n in counts.items()) + ".",
+        "- **a - b [95 % CI]**: the mean difference in points and its t interval (its degrees of freedom in "
+        "brackets). **design**: *paired* where both sides ran the same seed list, the per-seed differences "
+        "being the unit (seed i's two runs share every random draw the seed sets, and are the same trained "
+        "model where the change is inference-only, so the differences are independent across seeds whatever "
+        "the two sides' correlation); *independent* otherwise. The verdict uses the design's interval; a "
+        "paired claim also shows the independent interval, and ρ, the correlation of the two sides' seed x "
+        "scene residuals (what pairing cancels).",
+        "- **P(a > b), ties**: the chance that side a scores higher than side b on a random test scene, ties "
+        "counted half (each seed against its own pair where paired: does the change help this model?; every "
+        "seed against every seed otherwise: rliable's probability of improvement, the scenes as tasks), and "
+        "the share of compared cells with equal scores. Many ties (zero-inflated scores) pull P(a > b) towards "
+        "0.5 whatever the mean difference: it is not an effect size, the difference is.",
+        "- **verdict**: a `greater` claim is reproduced when the CI lies above 0 and contradicted when below; "
+        "an `equivalent` claim (saturation) is reproduced when the CI lies inside ±margin and contradicted when "
+        "wholly outside; otherwise inconclusive. **Holm**: the same verdicts after Holm's adjustment of their "
+        "p-values over the family of every claim answered here (the chance of any false reproduced or "
+        "contradicted verdict among them stays at 5 %).",
+        "- **runs**: the runs' git revisions and how many ran from a working tree with uncommitted changes "
+        "(`evidence/README.md` lists each run's).",
         "",
-        "| claim | paper (a vs b) | a | b | ours: a | ours: b | a - b [95 % CI] | P(a > b) | seeds | verdict |",
-        "|---|---|---|---|---|---|---|---|---|---|",
+        "Verdicts: "
+        + verdict_counts(a.verdict for a in answers)
+        + "; after Holm's adjustment: "
+        + verdict_counts(a.holm or a.verdict for a in answers)
+        + ".",
+        "",
+        "| claim | paper (a vs b) | ours: a | ours: b | a - b [95 % CI] | design | independent CI, ρ "
+        "| P(a > b), ties | seeds | runs | verdict | Holm |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
-    for ans in answers:
-        lines.append("| " + " | ".join(_row(ans)) + " |")
+    lines += ["| " + " | ".join(_row(ans)) + " |" for ans in answers]
     return "\n".join(lines + power_lines(answers)) + "\n"
 
 
-def power_lines(answers: list[Answer]) -> list[str]:
-    """What the test split can resolve: per answered claim, the CI half-width of its difference over seeds and
-    scenes, over the scenes alone, and the test scenes that bring the latter to TARGET_HALF_WIDTH."""
-    rows = [a for a in answers if a.difference is not None]
-    if not rows:
-        return []
-    lines = [
-        "",
-        f"## Power: how many test scenes a {TARGET_HALF_WIDTH:g}-point CI half-width needs",
-        "",
-        "Half-widths of each difference's 95 % CI: over seeds and scenes (as above), and over the scenes alone "
-        "(the seed-averaged per-scene differences); the scenes needed scale the latter as 1 / sqrt(scenes). "
-        "Where the first is much wider than the second, the seeds, not the test split, limit the comparison.",
-        "",
-        "| claim | scenes | half-width, seeds and scenes | half-width, scenes alone | scenes needed |",
-        "|---|---|---|---|---|",
-    ]
-    for a in rows:
-        both = (a.difference.high - a.difference.low) / 2
-        lines.append(
-            f"| {a.claim.text} | {a.scenes} | {both:.1f} | {a.scene_half_width:.1f} | {a.scenes_needed} |"
-        )
-    return lines
+def verdict_counts(verdicts) -> str:
+    verdicts = list(verdicts)
+    return ", ".join(f"{verdicts.count(v)} {v}" for v in dict.fromkeys(verdicts))
 
 
 def _row(ans: Answer) -> list[str]:
     c, d = ans.claim, ans.difference
     kind = f" (equivalent within ±{c.margin:g})" if c.kind == "equivalent" else ""
-    diff = "-" if d is None else f"{d.mean:+.1f} [{d.low:+.1f}, {d.high:+.1f}]"
-    p = "-" if d is None else f"{d.p_improvement:.2f}"
-    seeds = f"{ans.seeds[0]} / {ans.seeds[1]}" + (" paired" if d is not None and d.seeds_paired else "")
-    return [c.text + kind, c.paper, c.a.label, c.b.label, _number(ans.a), _number(ans.b), diff, p, seeds,
-            f"**{ans.verdict}**"]  # fmt: skip
+    sides = [f"{c.a.label}: {_number(ans.a)}", f"{c.b.label}: {_number(ans.b)}"]
+    cells = ["-"] * 4
+    if d is not None:
+        other = f"{_ci(d.independent)}, ρ {d.correlation:+.2f}" if d.seeds_paired else "-"
+        cells = [f"{_ci(d.interval)} ({_df(d.interval.df)} df)", design_name(ans), other,
+                 f"{d.p_improvement:.2f}, {d.ties:.0%}"]  # fmt: skip
+    runs = "-" if ans.provenance is None else ans.provenance.text
+    seeds = f"{ans.seeds[0]} / {ans.seeds[1]}"
+    return [c.text + kind, c.paper, *sides, *cells, seeds, runs, f"**{ans.verdict}**", ans.holm or "-"]
+
+
+def design_name(ans: Answer) -> str:
+    if ans.difference is None or not ans.difference.seeds_paired:
+        return "independent"
+    return "paired, same models" if ans.same_models else "paired, same seeds"
+
+
+def _ci(interval: Interval) -> str:
+    return f"{interval.mean:+.1f} [{interval.low:+.1f}, {interval.high:+.1f}]"
+
+
+def _df(df: float) -> str:
+    return "∞" if not np.isfinite(df) else f"{df:.1f}" if df < 100 else f"{df:.0f}"
 
 
 def _number(value: float | None) -> str:
     return "-" if value is None or np.isnan(value) else f"{value:.1f}"
+
+
+# ------------------------------------------------------------------------------------------- power plan
+def power_lines(answers: list[Answer], half_widths=HALF_WIDTHS) -> list[str]:
+    """The power plan of every answered claim (`power`): its variance components, today's half-width, and
+    the seeds x test scenes (and seconds) each target half-width needs."""
+    rows = [a for a in answers if a.components is not None]
+    if not rows:
+        return []
+    ladder = ", ".join(f"{s:,}" for s in SCENE_LADDER)
+    lines = [
+        "",
+        "## Power: the seeds and test scenes each claim needs",
+        "",
+        "Variance components (points, as standard deviations) of each comparison as its verdict's design "
+        "estimates them (two-way random effects, seed x scene): for a paired one, those of the per-seed "
+        "differences; for an independent one, side a / side b for the seed and residual terms. More test "
+        "scenes shrink the scene and residual terms only; the seed term shrinks with seeds alone. For each "
+        "target half-width: the cheapest seeds per side x test scenes whose 95 % CI would reach it with every "
+        f"mean square at its expectation (`flowr2a/reports/power.py`; test splits of {ladder} scenes), priced "
+        "in task seconds from the recorded runs: the new trainings, and the evaluations of every seed on a "
+        "new split size (the existing seeds' models retrained where their checkpoints are not on this "
+        "machine). The plan takes the components as measured; σ_seed comes from the pilot's seeds alone "
+        "(2 degrees of freedom with 3 seeds), and the seeds a plan needs scale with σ_seed², so its CI shows "
+        "how far the plan may be off. `python study.py paper --plan` prints the same plan.",
+        "",
+        "| claim | design | σ_seed [95 % CI] | σ_scene | σ_res | now: seeds x scenes, ±half-width | "
+        + " | ".join(f"±{h:g}: seeds x scenes, cost" for h in half_widths)
+        + " |",
+        "|---|---|---|---|---|---|" + "---|" * len(half_widths),
+    ]
+    lines += ["| " + " | ".join(plan_row(a, half_widths)) + " |" for a in rows]
+    return lines
+
+
+def plan_row(a: Answer, half_widths=HALF_WIDTHS) -> list[str]:
+    comp, seeds, scenes = a.components, min(a.seeds), a.scenes
+    now = f"{seeds} x {scenes:,}, ±{a.difference.interval.half_width:.1f}"
+    plans = [plan(comp, h, a.prices, seeds, scenes) for h in half_widths]
+    seed = " / ".join(f"{np.sqrt(v):.1f} [{np.sqrt(lo):.1f}, {np.sqrt(hi):.1f}]"
+                      for v, (lo, hi) in zip(comp.seed, comp.seed_intervals))  # fmt: skip
+    return [a.claim.text, "paired" if comp.paired else "independent", seed, f"{np.sqrt(comp.scene):.1f}",
+            " / ".join(f"{np.sqrt(v):.1f}" for v in comp.residual), now, *map(_plan_text, plans)]  # fmt: skip
+
+
+def _plan_text(p: Plan) -> str:
+    if p.seeds is None:
+        return f"not within {MAX_SEEDS:,} seeds"
+    return f"{p.seeds} x {p.scenes:,}: {_hours(p.seconds)} ({_hours(p.training_seconds)} training)"
+
+
+def _hours(seconds: float) -> str:
+    return f"{seconds / 3600:.1f} h" if seconds >= 360 else f"{seconds / 60:.0f} min"

@@ -4,8 +4,10 @@ a slope / R² table), from `flowr2a.evaluation.conditioning` records, with 95 % 
 The slope is that of the achieved-versus-requested line through the mean over scenes and proposals at
 each requested value: 1 is perfect calibration (the units are the condition's), 0 a decoder that ignores
 the reward. R² is the share of the proposals' achieved-value variance that the requested value explains.
-The CIs of the slope and of each achieved mean resample scenes, each scene keeping all its requested
-values (paired; `flowr2a.reports.statistics.scene_ci`).
+The CIs of the slope and of each achieved mean are over the test scenes of the one model (t intervals,
+`flowr2a.reports.statistics.cell_interval` of one seed): the slope is linear in the per-value means, so it is
+the mean over scenes of each scene's own slope (its achieved values weighted by `slope_weights`), and each
+scene keeps all its requested values.
 """
 
 from __future__ import annotations
@@ -18,7 +20,7 @@ import numpy as np
 
 from flowr2a.evaluation.conditioning import FidelityRecords, Point
 from flowr2a.reports.figures import new_figure
-from flowr2a.reports.statistics import scene_ci
+from flowr2a.reports.statistics import cell_interval
 
 PANELS_PER_ROW = 5
 
@@ -51,9 +53,12 @@ def calibrations(records: FidelityRecords) -> list[Calibration]:
 def _calibration(records: FidelityRecords, reward: str, t_init: float, rows: list[int]) -> Calibration:
     x = np.array([records.points[i].requested for i in rows])  # (V,)
     per_scene = records.achieved[rows].mean(axis=2).T  # (S, V): each scene's mean over its proposals
-    slope_of = lambda table: float(np.polyfit(x, table.mean(axis=0), 1)[0]) if len(x) > 1 else float("nan")
     means = per_scene.mean(axis=0)
-    value_cis = [scene_ci(per_scene, lambda t, v=v: t[:, v].mean()) for v in range(len(x))]
+    value_cis = [scene_interval(per_scene[:, v]) for v in range(len(x))]
+    slope, slope_ci = (float("nan"), (float("nan"),) * 2)
+    if len(x) > 1:
+        scene_slopes = per_scene @ slope_weights(x)  # (S,): the least-squares slope of each scene
+        slope, slope_ci = float(scene_slopes.mean()), scene_interval(scene_slopes)
     proposals = records.achieved[rows]  # (V, S, N)
     requested = np.broadcast_to(x[:, None, None], proposals.shape)
     r2 = np.corrcoef(requested.ravel(), proposals.ravel())[0, 1] ** 2 if proposals.std() > 0 else 0.0
@@ -62,8 +67,22 @@ def _calibration(records: FidelityRecords, reward: str, t_init: float, rows: lis
         tuple(value_cis),
         tuple(records.outcomes["pdm_score"][rows].mean(axis=(1, 2)).tolist()),
         tuple(records.outcomes["ep"][rows].mean(axis=(1, 2)).tolist()),
-        slope_of(per_scene), scene_ci(per_scene, slope_of) if len(x) > 1 else (float("nan"),) * 2, float(r2),
+        slope, slope_ci, float(r2),
     )  # fmt: skip
+
+
+def slope_weights(x: np.ndarray) -> np.ndarray:
+    """(V,) weights w with w @ y = the least-squares slope of y against x (w = (x - mean x) / sum (x - mean x)^2)."""
+    centred = x - x.mean()
+    return centred / np.sum(centred**2)
+
+
+def scene_interval(values: np.ndarray) -> tuple[float, float]:
+    """95 % CI of the mean of per-scene values (S,) of one model."""
+    if len(values) < 2:
+        return float("nan"), float("nan")
+    interval = cell_interval(np.asarray(values, dtype=np.float64)[None, :])  # one seed: scenes only
+    return interval.low, interval.high
 
 
 def calibration_table(rows: list[Calibration], title: str) -> str:

@@ -13,7 +13,7 @@ from matplotlib.figure import Figure
 from flowr2a.reports.catalogue import PLANNERS, REWARD_CELLS, SIGMA_CELLS, param
 from flowr2a.reports.results import GridResults
 
-SCORES = (("PDMS", "pdms"), ("EP", "ep_v1"), ("TTC", "ttc_v1"))
+SCORES = (("PDMS", "pdms"), ("EP (v1)", "ep_v1"), ("TTC (v1)", "ttc_v1"))
 
 
 def new_figure(

@@ -9,24 +9,34 @@ from __future__ import annotations
 
 import math
 import statistics
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from functools import cache, cached_property
 from pathlib import Path
 
 import numpy as np
 
-from flowr2a.reports.grid_points import Point
-from flowr2a.reports.statistics import seed_scene_ci
+from flowr2a.reports.grid_points import Point, grid_points
+from flowr2a.reports.provenance import Provenance, provenance_of
+from flowr2a.reports.statistics import Interval, cell_interval
 from flowr2a.tracking.run_store import RunStore
 
 
 @dataclass(frozen=True)
 class Cell:
-    values: tuple[float, ...]  # one per seed found
+    values: tuple[float, ...]  # one per seed found, in seed order
     expected: int  # seeds the grid asks for
     # (seeds, scenes) per-scene values of the same seeds where every one of them stored its scene metrics
-    # (`scene_metrics.npz`), else None: what the 95 % CI resamples.
+    # (`scene_metrics.npz`), else None: what the 95 % CI is computed from.
     scenes: np.ndarray | None = None
+    runs: tuple[dict, ...] = field(default=(), compare=False)  # the record of each value
+
+    @property
+    def seeds(self) -> tuple[int, ...]:
+        return tuple(int(r["seed"] if "seed" in r else r["config"]["seed"]) for r in self.runs)
+
+    @property
+    def provenance(self) -> Provenance:
+        return provenance_of(self.runs)
 
     @property
     def missing(self) -> bool:
@@ -41,9 +51,13 @@ class Cell:
         return statistics.stdev(self.values) if len(self.values) > 1 else 0.0
 
     @cached_property
+    def interval(self) -> Interval | None:
+        """The 95 % CI with the seed as the unit (`flowr2a.reports.statistics`); None without per-scene data."""
+        return None if self.scenes is None or self.scenes.shape[1] < 2 else cell_interval(self.scenes)
+
+    @property
     def ci(self) -> tuple[float, float] | None:
-        """95 % CI over seeds and test scenes (`flowr2a.reports.statistics`); None without per-scene data."""
-        return None if self.scenes is None else seed_scene_ci(self.scenes)
+        return None if self.interval is None else (self.interval.low, self.interval.high)
 
     @property
     def band(self) -> tuple[float, float]:
@@ -135,10 +149,11 @@ def model_parameters(trained: dict) -> int | None:
 
 
 class GridResults:
-    """The done runs of a grid's points, looked up by run fingerprint (the latest run of each)."""
+    """The done runs of a grid's points, looked up by run fingerprint (one run each, by
+    `RunStore.chosen_runs`' rule: per-scene metrics first, then a clean tree, then the latest)."""
 
     def __init__(self, store: RunStore, points: list[Point]):
-        done = {r["run_fingerprint"]: r for r in store.records if r["status"] == "done"}
+        done = store.chosen_runs()
         self.runs = {r["run_id"]: r for r in store.records}  # where a reused model was trained
         self.points = points
         self.records = {p: done.get(p.run_fingerprint) for p in points}
@@ -148,7 +163,7 @@ class GridResults:
         return list(dict.fromkeys(p.params for p in self.points))
 
     def cell(self, params: tuple, metric: str, scale: float = 1.0) -> Cell:
-        points = [p for p in self.points if p.params == params]
+        points = sorted((p for p in self.points if p.params == params), key=lambda p: p.seed)
         found = [
             (record, value)
             for p in points
@@ -158,7 +173,8 @@ class GridResults:
         scenes = None
         if found and all(v is not None for v in per_scene) and len({len(v) for v in per_scene}) == 1:
             scenes = scale * np.stack(per_scene)  # (seeds, scenes)
-        return Cell(tuple(scale * value for _, value in found), len(points), scenes)
+        runs = tuple(record for record, _ in found)
+        return Cell(tuple(scale * value for _, value in found), len(points), scenes, runs)
 
     def value(self, record: dict, metric: str) -> float | None:
         return (
@@ -172,3 +188,16 @@ class GridResults:
 
     def record(self, params: tuple, seed: int) -> dict | None:
         return next((r for p, r in self.records.items() if p.params == params and p.seed == seed), None)
+
+
+class ResultsByGrid:
+    """`results_of(grid)`: each grid's results from one store, its points composed with `overrides`, made
+    once per grid (a report and a power plan read a grid many times)."""
+
+    def __init__(self, store: RunStore, overrides: list[str] = ()):
+        self.store, self.overrides, self.made = store, list(overrides), {}
+
+    def __call__(self, grid: str) -> GridResults:
+        if grid not in self.made:
+            self.made[grid] = GridResults(self.store, grid_points(grid, self.overrides))
+        return self.made[grid]

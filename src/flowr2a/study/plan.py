@@ -78,8 +78,9 @@ def plan_study(grids: tuple[str, ...], base: list[str], store: RunStore) -> Stud
                 points[point.run_fingerprint], configs[point.run_fingerprint] = point, cfg
     plan = StudyPlan(grids, list(points.values()))
     pending: dict[str, list[Point]] = {}
+    done = store.chosen_runs()
     for point in plan.points:
-        if store.done_run(point.run_fingerprint):
+        if point.run_fingerprint in done:
             plan.done.append(point)
         else:
             pending.setdefault(point.training_fingerprint, []).append(point)

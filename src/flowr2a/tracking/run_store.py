@@ -43,6 +43,15 @@ def read_record(path: Path) -> dict:
     return data
 
 
+def run_preference(record: dict) -> tuple[bool, bool, str]:
+    """How a finished run ranks among runs of one fingerprint (higher first): it stored per-scene metrics,
+    it ran from a clean working tree, it started later."""
+    scenes = record.get("scene_metrics")
+    has_scenes = bool(scenes) and (Path(record["dir"]) / scenes).is_file()
+    clean = not (record.get("git") or {}).get("dirty", True)
+    return has_scenes, clean, record["started"]
+
+
 class RunStore:
     def __init__(self, root: Path | str, *more: Path | str):
         """The records under `root`, and under `more` roots (a report's committed evidence) where a run id is
@@ -85,10 +94,19 @@ class RunStore:
         return frame[frame["finished"]].reset_index(drop=True)
 
     # ------------------------------------------------------------------- lookups by fingerprint
+    def chosen_runs(self) -> dict[str, dict]:
+        """One finished run per run fingerprint, where several ran the same experiment: the one with
+        per-scene metrics first, then one from a clean working tree, then the latest started."""
+        chosen: dict[str, dict] = {}
+        for record in (r for r in self.records if r["status"] == "done"):
+            best = chosen.get(record["run_fingerprint"])
+            if best is None or run_preference(record) >= run_preference(best):
+                chosen[record["run_fingerprint"]] = record
+        return chosen
+
     def done_run(self, run_fingerprint: str) -> dict | None:
-        """The latest finished run of exactly this experiment."""
-        runs = [r for r in self.records if r["status"] == "done" and r["run_fingerprint"] == run_fingerprint]
-        return runs[-1] if runs else None
+        """The finished run of exactly this experiment (`chosen_runs`' rule)."""
+        return self.chosen_runs().get(run_fingerprint)
 
     def trained_checkpoint(self, training_fingerprint: str) -> tuple[dict, Path] | None:
         """The run that trained this model to the end, and its checkpoint (the run's evaluation may have
