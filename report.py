@@ -30,6 +30,7 @@ from flowr2a.config_renames import exit_if_renamed  # noqa: E402
 from flowr2a.data.store_files import StoreError  # noqa: E402
 from flowr2a.reports import claims  # noqa: E402
 from flowr2a.reports.catalogue import PLANNERS, TABLES, param  # noqa: E402
+from flowr2a.reports.claims_figure import claims_figure  # noqa: E402
 from flowr2a.reports.entries import FIGURES, report_grids  # noqa: E402
 from flowr2a.reports.evidence import EVIDENCE_DIR, used_records, write_evidence  # noqa: E402
 from flowr2a.reports.grid_points import grid_points  # noqa: E402
@@ -212,9 +213,12 @@ def main(argv=None) -> None:
     if any(g in args.grids for g in claim_grids):
         answers = [claims.answer(claim, results_of) for claim in claims.CLAIMS]
         (out / "claims.md").write_text(claims.markdown(answers))
+        claims_figure(answers, out / "fig_claims.png")
         entries.append(("claims.md", CLAIMS_ENTRY, "each paper claim: the mean difference with its CI (the seed as "
                         "the unit), P(a > b) and ties, a verdict by a stated rule and after Holm's adjustment, "
                         "and the seeds x test scenes each would need", claims_line(answers)))  # fmt: skip
+        entries.append(("fig_claims.png", CLAIMS_ENTRY, "each claim's a - b with its 95 % CI, coloured by its "
+                        "verdict", claims_line(answers)))  # fmt: skip
     (out / "README.md").write_text(index(entries, args, previous))
     written = write_evidence(used_records(results_of.made.values()), args.evidence)
     print(f"{len(entries) - len(kept)} tables and figures -> {out} (from {len(store.records)} records; "

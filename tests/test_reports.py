@@ -373,6 +373,8 @@ def test_a_report_writes_its_claims_and_evidence_and_a_fresh_clone_reproduces_it
     claims_md = (out / "claims.md").read_text()
     assert "| **reproduced** |" in claims_md and "| **missing** |" in claims_md
     assert "claims.md" in (out / "README.md").read_text()
+    assert (out / "fig_claims.png").stat().st_size > 1000
+    assert "fig_claims.png" in (out / "README.md").read_text()
     evidence = sorted(p.parent.name for p in (out / "evidence").glob("*/run.json"))
     assert len(evidence) == 12 and all(
         (out / "evidence" / e / "scene_metrics.npz").is_file() for e in evidence[:3]
