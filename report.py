@@ -1,7 +1,7 @@
 """Regenerate the paper's tables (Markdown + LaTeX) and figures (PNG) from the run store only.
 
 python report.py                                   # outputs/runs + reports/paper/evidence -> reports/paper
-python report.py --root /shared/runs --out reports/cluster -- data=paper vocab=paper model=paper
+python report.py --root /shared/runs --out reports/cluster -- data=paper vocab=paper evaluation=paper model=paper
 python report.py --no-qualitative                  # tables and curves only (no checkpoint is loaded)
 python report.py --grids table1,proposal_quality   # only these grids' entries; the index keeps the others
 

@@ -3,7 +3,7 @@
 python study.py paper                       # the paper report: every grid of reports/paper, then report.py
 python study.py paper --only table4,cfg     # a subset of its entries (grid names)
 python study.py paper --dry-run             # what would run, and its estimated cost from finished runs
-python study.py paper --jobs 2 -- data=paper vocab=paper   # overrides after -- apply to every run
+python study.py paper --jobs 2 -- data=paper vocab=paper evaluation=paper   # overrides after -- apply to every run
 python study.py paper --plan [--half-width 1]   # the seeds x test scenes each claim needs, and their cost
 
 The data is labeled once; trainings run first, `--jobs` side by side with cores / jobs torch threads each;
@@ -98,8 +98,8 @@ def power_plan(store: RunStore, overrides: list[str], widths: tuple[float, ...])
     power section, from the same runs)."""
     results_of = ResultsByGrid(store, overrides)
     answers = [claims.answer(claim, results_of) for claim in claims.CLAIMS]
-    lines = claims.power_lines(answers, widths)
-    unanswered = [f"  {a.claim.text}: {a.verdict}" for a in answers if a.components is None]
+    lines = claims.power_lines(answers, widths, local_checkpoints=True)
+    unanswered = [f"  {a.claim.text}: {a.verdict}" for a in answers if a.difference is None]
     if unanswered:
         lines += ["", "Not planned (no runs, or no per-scene metrics, to estimate from):", *unanswered]
     return "\n".join(lines).strip() + "\n"

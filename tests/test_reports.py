@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from flowr2a.reports.grid_points import grid_configs, grid_points, sweep_params
-from flowr2a.reports.results import GridResults, metric_value
+from flowr2a.reports.results import GridResults, ResultsByGrid, metric_value
 from flowr2a.tracking.knobs import run_fingerprint, training_fingerprint
 from flowr2a.tracking.run_store import RunStore
 
@@ -60,6 +60,7 @@ def write(
               "training_fingerprint": "t" if scenes is None else point.training_fingerprint,
               "run_fingerprint": point.run_fingerprint, "planner": planner, "grid": point.grid,
               "config": {"seed": point.seed}, "metrics": metrics, "evaluation_seconds": 30.0,
+              "git": {"revision": "0123abcd", "dirty": False},
               "training": training or {"status": "trained", "seconds": 100.0 * (1 + point.seed)}}  # fmt: skip
     (root / name).mkdir(parents=True)
     if scenes is not None:
@@ -424,13 +425,14 @@ def test_every_claim_side_names_one_setting_of_its_grid_and_the_study_runs_those
 
 # ----------------------------------------------------------------------- evidence a stranger can audit
 def test_no_committed_report_names_a_folder_of_the_machine_that_made_it():
-    import re
+    from flowr2a.portable_paths import ABSOLUTE
 
-    pattern = re.compile(r"/(work|home|tmp|root)/")
     found = [
-        str(path.relative_to(ROOT))
+        f"{path.relative_to(ROOT)}: {match.group(0)}"
         for path in (ROOT / "reports").rglob("*")
-        if path.suffix in (".md", ".tex", ".json", ".csv", ".txt") and pattern.search(path.read_text())
+        if path.suffix in (".md", ".tex", ".json", ".csv", ".txt")
+        for match in [ABSOLUTE.search(path.read_text())]
+        if match
     ]
     assert not found
 
@@ -454,6 +456,14 @@ def test_a_committed_record_keeps_no_absolute_path_and_the_index_names_revisions
     runs = RunStore(store)
     committed = json.loads(evidence_record(runs.records[0]))
     assert committed["command"] == ["python", "train.py", "-m"]
+    # a record that kept its working folder is cut there, wherever its checkout lies
+    nested = json.loads((store / "b_new_without" / "run.json").read_text()) | {"cwd": "/home/u/src/flowr2a"}
+    nested["training"]["checkpoint"] = "/home/u/src/flowr2a/outputs/runs/b/last.ckpt"
+    nested["overrides"] = ["+env=/home/u/src/flowr2a/src:/opt/lib"]
+    (store / "b_new_without" / "run.json").write_text(json.dumps(nested))
+    cut = json.loads(evidence_record(RunStore(store).records[1]))
+    assert cut["training"]["checkpoint"] == "outputs/runs/b/last.ckpt" and cut["cwd"] == "."
+    assert cut["overrides"] == ["+env=src:lib"]
     assert committed["overrides"] == ["tracking.root=outputs/runs"]
     assert committed["training"]["checkpoint"] == "outputs/runs/a_old_with_scenes/checkpoints/last.ckpt"
     # one record per run fingerprint: per-scene metrics first, though older and dirty
@@ -505,30 +515,33 @@ def test_a_planner_row_names_the_proposals_its_runs_chose_among():
 def test_the_power_plan_buys_seeds_for_the_seed_term_and_scenes_for_the_scene_term():
     from flowr2a.reports.power import Components, Prices, plan
 
-    prices = Prices(training_seconds=100.0, evaluation_seconds_per_scene=0.1, checkpoints_here=True)
+    prices = Prices(training_seconds=100.0, evaluation_seconds_per_scene=0.1)
     seeds_bound = Components(True, (9.0,), (1.0,), 0.0)  # sigma_seed 3: no test split helps
     scenes_bound = Components(True, (0.0,), (0.0,), 400.0)  # sigma_scene 20: seeds do not help
     seeded = plan(seeds_bound, 1.0, prices, have_seeds=3, have_scenes=200)
     assert seeded.scenes == 200 and seeded.seeds > 30 and seeded.half_width <= 1.0
     assert seeds_bound.half_width(seeded.seeds - 1, 200) > 1.0  # the fewest seeds that reach it
     assert seeded.training_seconds == pytest.approx(100.0 * (seeded.seeds - 3))
-    scened = plan(scenes_bound, 1.0, prices, have_seeds=3, have_scenes=200)
+    scened = plan(scenes_bound, 1.0, prices, have_seeds=3, have_scenes=200, checkpoints_here=True)
     assert scened.seeds == 3 and scened.scenes >= 2000 and scened.training_seconds == 0.0
     assert scened.evaluation_seconds == pytest.approx(0.1 * scened.scenes * 3)  # every seed on the new split
+    fresh = plan(scenes_bound, 1.0, prices, have_seeds=3, have_scenes=200)  # no checkpoint: train them again
+    assert fresh.training_seconds == pytest.approx(300.0) and fresh.scenes == scened.scenes
     far = plan(Components(True, (1e6,), (0.0,), 0.0), 0.01, prices, 3, 200)
     assert far.seeds is None  # beyond MAX_SEEDS: said, not guessed
 
 
 def test_study_plan_prints_each_claims_components_and_its_plan(scene_store):
     import study
+    from flowr2a.reports.claims import CLAIMS, answer, plan_row
 
     text = study.power_plan(RunStore(scene_store), [], (1.0, 2.0))
+    found = answer(CLAIMS[0], ResultsByGrid(RunStore(scene_store)))  # per-timestep against sub-rewards
     row = next(line for line in text.splitlines() if line.startswith("| Table 4a: per-timestep"))
-    assert "| paired |" in row and "±1:" not in row and " x " in row
-    assert (
-        "Not planned" in text
-        and "Table 1: FlowR2A (60 proposals) beats the scoring planner Hydra-MDP: missing" in text
-    )
+    assert row == "| " + " | ".join(plan_row(found, (1.0, 2.0), local_checkpoints=True)) + " |"
+    assert "| paired |" in row and "3 x 40, ±0.0" in row  # a constant per-seed gain: already exact
+    missing = "Table 1: FlowR2A (60 proposals) beats the scoring planner Hydra-MDP: missing"
+    assert "Not planned" in text and missing in text
 
 
 def test_the_verdicts_depend_on_no_random_seed_of_the_analysis(scene_store):
@@ -547,3 +560,72 @@ def test_the_verdicts_depend_on_no_random_seed_of_the_analysis(scene_store):
         random.seed(seed)
         texts.add(markdown([answer(c, results_of) for c in CLAIMS]))
     assert len(texts) == 1
+
+
+def test_the_plans_components_follow_the_design_and_refuse_a_side_of_one_seed():
+    from flowr2a.reports.power import components_of
+    from flowr2a.reports.variance_components import two_way
+
+    rng = np.random.default_rng(4)
+    a = 2.0 * rng.standard_normal((3, 1)) + rng.standard_normal((1, 50)) + rng.standard_normal((3, 50))
+    b = a[::-1] + 0.5 * rng.standard_normal((3, 50))
+    paired, apart = components_of(a, b, True), components_of(a, b, False)
+    assert paired.seed == (two_way(a - b).seed_variance,) and len(paired.seed_intervals) == 1
+    assert apart.seed == (two_way(a).seed_variance, two_way(b).seed_variance) and not apart.paired
+    low, high = apart.seed_intervals[0]
+    assert low <= apart.seed[0] <= high
+    assert components_of(a[:1], b, False) is None and components_of(a[:1], b[:1], True) is None
+
+
+def test_a_p_value_of_an_exact_zero_difference_is_one_and_nan_input_is_refused():
+    from flowr2a.reports.claims import CLAIMS, p_value
+    from flowr2a.reports.statistics import cell_interval, difference
+
+    same = np.tile(np.linspace(0.0, 1.0, 10), (3, 1))
+    zero = difference(same, same, seeds_paired=True).interval
+    assert zero.standard_error == 0 and zero.p_above() == 0.5 == zero.p_below()
+    assert p_value(next(c for c in CLAIMS if c.kind == "greater"), zero) == 1.0
+    with pytest.raises(ValueError, match="non-finite"):
+        cell_interval(np.where(same > 0.5, np.nan, same))
+
+
+def test_a_claim_of_two_metrics_of_the_same_runs_counts_them_once(tmp_path):
+    from flowr2a.reports.claims import CLAIMS, answer
+
+    points = grid_points("selector")
+    for i, point in enumerate(points):
+        write(tmp_path, f"s{i}", point, "done", 0.7, scenes=np.linspace(0.5, 0.9, 10) + 0.01 * point.seed)
+    claim = next(c for c in CLAIMS if c.a.grid == "selector" and c.kind == "greater")
+    found = answer(claim, ResultsByGrid(RunStore(tmp_path)))
+    assert found.provenance.runs == len(points)  # one evaluation per seed, not two
+    assert found.prices.evaluation_seconds_per_scene == pytest.approx(30.0 / 10)  # once, not twice
+    assert found.same_models and found.difference.seeds_paired
+
+
+def test_sides_evaluated_on_other_test_scenes_are_not_compared(tmp_path):
+    from flowr2a.reports.claims import CLAIMS, answer
+
+    for i, point in enumerate(grid_points("table4")):
+        write(tmp_path, f"t{i:02d}", point, "done", 0.7, scenes=np.linspace(0.5, 0.9, 10))
+        if dict(point.params)["cell"] == "reward_sub_rewards":  # its runs read another world's test split
+            path = tmp_path / f"t{i:02d}" / "run.json"
+            record = json.loads(path.read_text())
+            record["config"]["data"] = {"seed": 7}
+            path.write_text(json.dumps(record))
+    claim = CLAIMS[0]  # per-timestep against sub-rewards
+    assert answer(claim, ResultsByGrid(RunStore(tmp_path))).verdict == "different test scenes"
+
+
+def test_a_claim_with_a_side_of_one_seed_says_its_interval_holds_that_model_fixed(tmp_path):
+    from flowr2a.reports.claims import CLAIMS, answer, markdown
+
+    for i, point in enumerate(grid_points("table4")):
+        cell = dict(point.params)["cell"]
+        if cell == "reward_sub_rewards" and point.seed > 0:
+            continue  # one seed of sub-rewards only
+        write(tmp_path, f"t{i:02d}", point, "done", 0.7, scenes=np.linspace(0.5, 0.9, 10) + 0.01 * point.seed)
+    found = answer(CLAIMS[0], ResultsByGrid(RunStore(tmp_path)))
+    assert found.seeds == (3, 1) and not found.difference.seeds_paired
+    assert not found.difference.interval.seeds_vary and found.components is None
+    row = next(line for line in markdown([found]).splitlines() if line.startswith("| Table 4a: per-timestep"))
+    assert "df) ¹ |" in row

@@ -6,8 +6,11 @@ The ANOVA itself is checked against statsmodels (OLS sums of squares and REML va
 
 from __future__ import annotations
 
+import zlib
+
 import numpy as np
 import pytest
+from scipy import stats
 
 from flowr2a.reports.statistics import (
     cell_interval,
@@ -71,35 +74,45 @@ def normal_quantile_coverage(interval, truth=0.0) -> float:
     return float(np.mean(np.abs(interval.mean - truth) <= 1.959964 * interval.standard_error))
 
 
-@pytest.mark.parametrize("seeds", SEEDS)
-@pytest.mark.parametrize("name", CELLS)
-def test_a_cells_interval_covers_at_its_nominal_rate(name, seeds):
-    rng = np.random.default_rng([seeds, len(name)])
-    interval = cell_interval(draw(rng, CELLS[name], seeds))
-    assert 0.93 <= coverage(interval) <= 0.97, (name, seeds, coverage(interval))
+def rng_for(kind: str, name: str, seeds) -> np.random.Generator:
+    """One stream per setting and seed count (the name's CRC: two names never share a stream by length)."""
+    return np.random.default_rng([zlib.crc32(f"{kind} {name}".encode()), *np.atleast_1d(seeds)])
+
+
+def simulated(kind: str, name: str, seeds: int | tuple[int, int]):
+    """(the interval of one setting's DRAWS draws, the value it should cover): a cell, a seed-paired
+    difference whose per-seed differences have the setting's components, or two independent sets of
+    models (`seeds` per side, or a (seeds of a, seeds of b) pair) whose scene effects correlate."""
+    rng = rng_for(kind, name, seeds)
+    if kind == "cell":
+        return cell_interval(draw(rng, CELLS[name], seeds)), 0.0
+    if kind == "paired":
+        b = draw(rng, CELLS["Table 4 per-timestep (1)"], seeds)
+        return paired_interval(b + 1.5 + draw(rng, PAIRED_DIFFERENCES[name], seeds), b), 1.5
+    seeds_a, seeds_b = (seeds, seeds) if isinstance(seeds, int) else seeds
+    shared, own = rng.standard_normal((DRAWS, 1, SCENES)), rng.standard_normal((DRAWS, 1, SCENES))
+    correlated = SCENE_CORRELATION * shared + np.sqrt(1 - SCENE_CORRELATION**2) * own
+    a = draw(rng, INDEPENDENT[name][0], seeds_a, shared)
+    return independent_interval(a - 2.0, draw(rng, INDEPENDENT[name][1], seeds_b, correlated)), -2.0
+
+
+SETTINGS = [("cell", n) for n in CELLS] + [("paired", n) for n in PAIRED_DIFFERENCES]
+SETTINGS += [("independent", n) for n in INDEPENDENT]
 
 
 @pytest.mark.parametrize("seeds", SEEDS)
-@pytest.mark.parametrize("name", PAIRED_DIFFERENCES)
-def test_a_seed_paired_difference_covers_at_its_nominal_rate(name, seeds):
-    rng = np.random.default_rng([seeds, len(name), 1])
-    b = draw(rng, CELLS["Table 4 per-timestep (1)"], seeds)
-    a = b + 1.5 + draw(rng, PAIRED_DIFFERENCES[name], seeds)  # a_i - b_i has the measured components
-    interval = paired_interval(a, b)
-    assert 0.93 <= coverage(interval, 1.5) <= 0.97, (name, seeds, coverage(interval, 1.5))
+@pytest.mark.parametrize(("kind", "name"), SETTINGS)
+def test_the_interval_covers_at_its_nominal_rate(kind, name, seeds):
+    interval, truth = simulated(kind, name, seeds)
+    assert 0.93 <= coverage(interval, truth) <= 0.97, (kind, name, seeds, coverage(interval, truth))
 
 
-@pytest.mark.parametrize("seeds", SEEDS)
-@pytest.mark.parametrize("name", INDEPENDENT)
-def test_an_independent_difference_covers_at_its_nominal_rate(name, seeds):
-    rng = np.random.default_rng([seeds, len(name), 2])
-    shared = rng.standard_normal((DRAWS, 1, SCENES))
-    own = rng.standard_normal((DRAWS, 1, SCENES))
-    components_a, components_b = INDEPENDENT[name]
-    a = draw(rng, components_a, seeds, shared)
-    b = draw(rng, components_b, seeds, SCENE_CORRELATION * shared + np.sqrt(1 - SCENE_CORRELATION**2) * own)
-    interval = independent_interval(a - 2.0, b)
-    assert 0.93 <= coverage(interval, -2.0) <= 0.97, (name, seeds, coverage(interval, -2.0))
+@pytest.mark.parametrize("seeds", [(3, 5), (5, 3), (3, 10)])
+@pytest.mark.parametrize("name", ["Table 4 per-timestep vs score-only", "seed-dominated"])
+def test_an_independent_difference_of_unequal_seed_counts_covers_too(name, seeds):
+    """A grid grown by seeds on one side only is compared independently (its seed lists differ)."""
+    interval, truth = simulated("independent", name, seeds)
+    assert 0.93 <= coverage(interval, truth) <= 0.97, (name, seeds, coverage(interval, truth))
 
 
 def test_one_seed_covers_that_models_mean_over_the_test_scenes():
@@ -116,9 +129,20 @@ def test_one_seed_covers_that_models_mean_over_the_test_scenes():
 def test_a_normal_quantile_at_three_seeds_fails_the_same_check(name):
     """The check can fail: with 3 seeds the seed term has 2 degrees of freedom, and 1.96 in place of
     t(2) = 4.30 covers far less than 95 % (the committed report's bootstrap had the same flaw)."""
-    rng = np.random.default_rng([3, len(name)])
-    interval = cell_interval(draw(rng, CELLS[name], 3))
-    assert normal_quantile_coverage(interval) < 0.93
+    interval, truth = simulated("cell", name, 3)
+    assert normal_quantile_coverage(interval, truth) < 0.93
+
+
+def test_satterthwaites_df_for_the_whole_sum_undercovers_at_three_seeds():
+    """Why the parts' df are averaged by their shares: Satterthwaite's df of the whole sum (squared shares),
+    the usual choice, undercovers where a 2-df seed part meets a well-known scene part."""
+    name = "Table 4 sigma 0.02 (1)"
+    y = draw(rng_for("cell", name, 3), CELLS[name], 3)
+    anova = two_way(y)
+    seed_part, scene_part = anova.ms_seed / (3 * SCENES), anova.scene_variance / SCENES
+    df = (seed_part + scene_part) ** 2 / (seed_part**2 / 2 + scene_part**2 / (SCENES - 1))
+    half = stats.t.ppf(0.975, df) * np.sqrt(seed_part + scene_part)
+    assert np.mean(np.abs(anova.mean) <= half) < 0.93 <= coverage(cell_interval(y))
 
 
 def test_the_anova_agrees_with_statsmodels_sums_of_squares_and_reml():
@@ -183,37 +207,13 @@ def test_one_seed_covers_a_zero_inflated_mean_over_few_scenes():
 def coverage_table() -> str:
     """Every simulated coverage of this module's settings, as a Markdown table (`python
     tests/test_statistics.py`): the interval's and a normal quantile's."""
-    lines = [
-        "| interval | setting | 3 seeds | 5 seeds | 10 seeds | 3 seeds, 1.96 in place of t |",
-        "|---|---|---|---|---|---|",
-    ]
-    settings = [("cell", name) for name in CELLS] + [("paired", name) for name in PAIRED_DIFFERENCES]
-    settings += [("independent", name) for name in INDEPENDENT]
-    for kind, name in settings:
-        rates, broken = [], None
-        for seeds in SEEDS:
-            interval, truth = _simulated(kind, name, seeds)
-            rates.append(coverage(interval, truth))
-            broken = normal_quantile_coverage(interval, truth) if seeds == 3 else broken
-        lines.append(f"| {kind} | {name} | " + " | ".join(f"{r:.3f}" for r in rates) + f" | {broken:.3f} |")
+    lines = ["| interval | setting | 3 seeds | 5 seeds | 10 seeds | 3 seeds, 1.96 in place of t |",
+             "|---|---|---|---|---|---|"]  # fmt: skip
+    for kind, name in SETTINGS:
+        runs = {seeds: simulated(kind, name, seeds) for seeds in SEEDS}
+        rates = " | ".join(f"{coverage(*runs[seeds]):.3f}" for seeds in SEEDS)
+        lines.append(f"| {kind} | {name} | {rates} | {normal_quantile_coverage(*runs[3]):.3f} |")
     return "\n".join(lines)
-
-
-def _simulated(kind: str, name: str, seeds: int):
-    """The interval of one test's draws and the value it should cover."""
-    if kind == "cell":
-        return cell_interval(draw(np.random.default_rng([seeds, len(name)]), CELLS[name], seeds)), 0.0
-    if kind == "paired":
-        rng = np.random.default_rng([seeds, len(name), 1])
-        b = draw(rng, CELLS["Table 4 per-timestep (1)"], seeds)
-        return paired_interval(b + 1.5 + draw(rng, PAIRED_DIFFERENCES[name], seeds), b), 1.5
-    rng = np.random.default_rng([seeds, len(name), 2])
-    shared, own = rng.standard_normal((DRAWS, 1, SCENES)), rng.standard_normal((DRAWS, 1, SCENES))
-    a = draw(rng, INDEPENDENT[name][0], seeds, shared)
-    b = draw(
-        rng, INDEPENDENT[name][1], seeds, SCENE_CORRELATION * shared + np.sqrt(1 - SCENE_CORRELATION**2) * own
-    )
-    return independent_interval(a - 2.0, b), -2.0
 
 
 if __name__ == "__main__":

@@ -21,15 +21,17 @@ claim answered here, so that the chance of any false reproduced-or-contradicted 
 
 from __future__ import annotations
 
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from flowr2a.reports.power import MAX_SEEDS, SCENE_LADDER, Components, Plan, Prices, components_of, plan
-from flowr2a.reports.provenance import Provenance
-from flowr2a.reports.results import Cell, GridResults, cost_value, trained_by
+from flowr2a.reports.provenance import Provenance, provenance_of
+from flowr2a.reports.results import Cell, GridResults, cost_value, distinct, trained_by
 from flowr2a.reports.statistics import CONFIDENCE, Difference, Interval, difference, holm
+from flowr2a.reports.tables import ONE_SEED
 
 KINDS = ("greater", "equivalent")
 HALF_WIDTHS = (1.0, 2.0)  # points: the CI half-widths the power plan prices (the issue's targets)
@@ -119,9 +121,13 @@ class Answer:
     same_models: bool = False  # both sides evaluate the same trained models (an inference-only change)
     p_value: float | None = None  # of the verdict's test (`p_value`)
     holm: str | None = None  # the verdict after Holm's adjustment over the claims answered (`with_holm`)
+    holm_p_value: float | None = None
     provenance: Provenance | None = None
     components: Components | None = None  # of the design the verdict uses (the power plan's input)
     prices: Prices | None = None
+    trainings: tuple[
+        dict, ...
+    ] = ()  # the runs that trained both sides' models (whose checkpoints a plan reuses)
 
 
 def claim_grids() -> tuple[str, ...]:
@@ -137,17 +143,30 @@ def answer(claim: Claim, results_of) -> Answer:
     if any(c.missing for c in cells):
         return Answer(claim, "missing", seeds=seeds)
     means = (cells[0].mean, cells[1].mean)
-    if any(c.scenes is None for c in cells) or cells[0].scenes.shape[1] != cells[1].scenes.shape[1]:
+    if any(c.scenes is None for c in cells):
         return Answer(claim, "no per-scene data", *means, seeds=seeds)
+    if len({test_split_of(r, c.scenes.shape[1]) for c in cells for r in c.runs}) > 1:
+        return Answer(claim, "different test scenes", *means, seeds=seeds)
     a, b = cells[0].scenes, cells[1].scenes
     paired = cells[0].seeds == cells[1].seeds and len(cells[0].seeds) > 1
     found = difference(a, b, seeds_paired=paired)
     same = _same_models(cells)
+    runs = distinct(cells[0].runs + cells[1].runs + cells[0].trainings + cells[1].trainings)
+    trainings = distinct(tuple(t for c, (results, _) in zip(cells, sides) for r in c.runs
+                               if (t := trained_by(r, results.runs)) is not None))  # fmt: skip
     return Answer(
         claim, verdict(claim, found.interval), *means, found, seeds, a.shape[1], same,
-        p_value(claim, found.interval), None, cells[0].provenance + cells[1].provenance,
-        components_of(a, b, paired), prices_of(cells, sides, same),
+        p_value(claim, found.interval), provenance=provenance_of(runs), components=components_of(a, b, paired),
+        prices=prices_of(cells, sides, same), trainings=trainings,
     )  # fmt: skip
+
+
+def test_split_of(record: dict, scenes: int) -> str:
+    """What makes a run's test scenes: the world, its seed, the split evaluated and how many scenes (two
+    sides compared scene by scene must have read the same)."""
+    config = record.get("config") or {}
+    world, data, evaluation = (config.get(k) or {} for k in ("world", "data", "evaluation"))
+    return json.dumps([world, data.get("seed"), evaluation.get("split", "test"), scenes], sort_keys=True)
 
 
 def verdict(claim: Claim, interval: Interval) -> str:
@@ -172,13 +191,15 @@ def p_value(claim: Claim, interval: Interval) -> float:
 
 
 def with_holm(answers: list[Answer]) -> list[Answer]:
-    """The answers with their Holm-adjusted verdicts, the family being every claim answered with data."""
+    """The answers with their Holm-adjusted p-values and verdicts, the family being every claim answered
+    with data."""
     tested = [i for i, a in enumerate(answers) if a.p_value is not None]
     adjusted = dict(zip(tested, holm([answers[i].p_value for i in tested])))
     return [
-        a if i not in adjusted else _replace(a, holm=a.verdict if adjusted[i] < ALPHA else "inconclusive")
+        a if i not in adjusted else
+        _replace(a, holm=a.verdict if adjusted[i] < ALPHA else "inconclusive", holm_p_value=adjusted[i])
         for i, a in enumerate(answers)
-    ]
+    ]  # fmt: skip
 
 
 def _replace(answer_: Answer, **fields) -> Answer:
@@ -206,18 +227,16 @@ def _same_models(cells: list[Cell]) -> bool:
 
 def prices_of(cells: list[Cell], sides, same_models: bool) -> Prices:
     """What one more seed of the claim costs, from its runs: the median training seconds of each side's
-    model (one model where the sides share it) and the median evaluation seconds per test scene of each."""
-    trainings, evaluations, here = [], [], []
+    model (one model where the sides share it) and the median evaluation seconds per test scene of each
+    (once where both sides read the same runs, two metrics of one evaluation)."""
+    trainings, evaluations = [], []
     for cell, (results, _) in zip(cells, sides):
-        runs = cell.runs
-        trainings.append(_median([cost_value(r, "cost/training_seconds", results.runs) for r in runs]))
-        scenes = cell.scenes.shape[1]
-        evaluations.append(
-            _median([cost_value(r, "cost/evaluation_seconds", results.runs) for r in runs]) / scenes
-        )
-        here += [_checkpoint_here(trained_by(r, results.runs)) for r in runs]
+        trainings.append(_median([cost_value(r, "cost/training_seconds", results.runs) for r in cell.runs]))
+        seconds = _median([cost_value(r, "cost/evaluation_seconds", results.runs) for r in cell.runs])
+        evaluations.append(seconds / cell.scenes.shape[1])
+    same_runs = [r["run_id"] for r in cells[0].runs] == [r["run_id"] for r in cells[1].runs]
     training = trainings[0] if same_models else sum(trainings)
-    return Prices(training, sum(evaluations), all(here))
+    return Prices(training, evaluations[0] if same_runs else sum(evaluations))
 
 
 def _median(values) -> float:
@@ -225,9 +244,11 @@ def _median(values) -> float:
     return float(np.median(values)) if values else 0.0
 
 
-def _checkpoint_here(record: dict | None) -> bool:
-    checkpoint = ((record or {}).get("training") or {}).get("checkpoint")
-    return bool(checkpoint) and Path(checkpoint).is_file()
+def checkpoints_here(answer_: Answer) -> bool:
+    """Whether every model the claim's runs evaluated still has its checkpoint on this machine (its record's
+    path, as the run store holds it), so that a plan re-evaluates them instead of training them again."""
+    paths = [((r.get("training") or {}).get("checkpoint")) for r in answer_.trainings]
+    return bool(paths) and all(p and Path(p).is_file() for p in paths)
 
 
 # ---------------------------------------------------------------------------------------------- claims.md
@@ -257,7 +278,9 @@ def markdown(answers: list[Answer]) -> str:
         "p-values over the family of every claim answered here (the chance of any false reproduced or "
         "contradicted verdict among them stays at 5 %).",
         "- **runs**: the runs' git revisions and how many ran from a working tree with uncommitted changes "
-        "(`evidence/README.md` lists each run's).",
+        "(`evidence/README.md` lists each run's). **p**: the verdict's test (below 0.05 exactly when the CI "
+        f"decides); **Holm p**: adjusted over the family. {ONE_SEED}: a side has one seed, so the interval holds "
+        "that one model fixed (it covers that model against the other side, not another training of it).",
         "",
         "Verdicts: "
         + verdict_counts(a.verdict for a in answers)
@@ -266,8 +289,8 @@ def markdown(answers: list[Answer]) -> str:
         + ".",
         "",
         "| claim | paper (a vs b) | ours: a | ours: b | a - b [95 % CI] | design | independent CI, ρ "
-        "| P(a > b), ties | seeds | runs | verdict | Holm |",
-        "|---|---|---|---|---|---|---|---|---|---|---|---|",
+        "| P(a > b), ties | seeds | runs | p | verdict | Holm p | Holm |",
+        "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|",
     ]
     lines += ["| " + " | ".join(_row(ans)) + " |" for ans in answers]
     return "\n".join(lines + power_lines(answers)) + "\n"
@@ -285,11 +308,28 @@ def _row(ans: Answer) -> list[str]:
     cells = ["-"] * 4
     if d is not None:
         other = f"{_ci(d.independent)}, ρ {d.correlation:+.2f}" if d.seeds_paired else "-"
-        cells = [f"{_ci(d.interval)} ({_df(d.interval.df)} df)", design_name(ans), other,
+        one_seed = "" if d.interval.seeds_vary else f" {ONE_SEED}"
+        cells = [f"{_ci(d.interval)} ({_df(d.interval.df)} df){one_seed}", design_name(ans), other,
                  f"{d.p_improvement:.2f}, {d.ties:.0%}"]  # fmt: skip
     runs = "-" if ans.provenance is None else ans.provenance.text
     seeds = f"{ans.seeds[0]} / {ans.seeds[1]}"
-    return [c.text + kind, c.paper, *sides, *cells, seeds, runs, f"**{ans.verdict}**", ans.holm or "-"]
+    p, holm_p = (_p(v) for v in (ans.p_value, ans.holm_p_value))
+    return [
+        c.text + kind,
+        c.paper,
+        *sides,
+        *cells,
+        seeds,
+        runs,
+        p,
+        f"**{ans.verdict}**",
+        holm_p,
+        ans.holm or "-",
+    ]
+
+
+def _p(value: float | None) -> str:
+    return "-" if value is None else f"{value:.3f}" if value >= 0.001 else f"{value:.0e}"
 
 
 def design_name(ans: Answer) -> str:
@@ -311,10 +351,10 @@ def _number(value: float | None) -> str:
 
 
 # ------------------------------------------------------------------------------------------- power plan
-def power_lines(answers: list[Answer], half_widths=HALF_WIDTHS) -> list[str]:
+def power_lines(answers: list[Answer], half_widths=HALF_WIDTHS, local_checkpoints: bool = False) -> list[str]:
     """The power plan of every answered claim (`power`): its variance components, today's half-width, and
     the seeds x test scenes (and seconds) each target half-width needs."""
-    rows = [a for a in answers if a.components is not None]
+    rows = [a for a in answers if a.difference is not None]
     if not rows:
         return []
     ladder = ", ".join(f"{s:,}" for s in SCENE_LADDER)
@@ -329,24 +369,39 @@ def power_lines(answers: list[Answer], half_widths=HALF_WIDTHS) -> list[str]:
         "target half-width: the cheapest seeds per side x test scenes whose 95 % CI would reach it with every "
         f"mean square at its expectation (`flowr2a/reports/power.py`; test splits of {ladder} scenes), priced "
         "in task seconds from the recorded runs: the new trainings, and the evaluations of every seed on a "
-        "new split size (the existing seeds' models retrained where their checkpoints are not on this "
-        "machine). The plan takes the components as measured; σ_seed comes from the pilot's seeds alone "
+        "new split size, the existing seeds' models trained again (as on a fresh clone, which has no "
+        "checkpoint; `study.py paper --plan` re-evaluates the ones whose checkpoints it finds). Labeling a "
+        "new test split is not counted. The plan takes the components as measured; σ_seed comes from the pilot's seeds alone "
         "(2 degrees of freedom with 3 seeds), and the seeds a plan needs scale with σ_seed², so its CI shows "
-        "how far the plan may be off. `python study.py paper --plan` prints the same plan.",
+        "how far the plan may be off. `python study.py paper --plan` prints the same plan from the runs it "
+        "finds.",
         "",
         "| claim | design | σ_seed [95 % CI] | σ_scene | σ_res | now: seeds x scenes, ±half-width | "
         + " | ".join(f"±{h:g}: seeds x scenes, cost" for h in half_widths)
         + " |",
         "|---|---|---|---|---|---|" + "---|" * len(half_widths),
     ]
-    lines += ["| " + " | ".join(plan_row(a, half_widths)) + " |" for a in rows]
+    lines += ["| " + " | ".join(plan_row(a, half_widths, local_checkpoints)) + " |" for a in rows]
     return lines
 
 
-def plan_row(a: Answer, half_widths=HALF_WIDTHS) -> list[str]:
+def plan_row(a: Answer, half_widths=HALF_WIDTHS, local_checkpoints: bool = False) -> list[str]:
+    """One claim's components and plans; `local_checkpoints`: a new split size re-evaluates the existing
+    seeds' models where their checkpoints are on this machine (else, as on a fresh clone, retrains them)."""
     comp, seeds, scenes = a.components, min(a.seeds), a.scenes
     now = f"{seeds} x {scenes:,}, ±{a.difference.interval.half_width:.1f}"
-    plans = [plan(comp, h, a.prices, seeds, scenes) for h in half_widths]
+    if comp is None:
+        return [
+            a.claim.text,
+            design_name(a),
+            "-",
+            "-",
+            "-",
+            now,
+            *["a side has one seed: no seed term"] * len(half_widths),
+        ]
+    here = local_checkpoints and checkpoints_here(a)
+    plans = [plan(comp, h, a.prices, seeds, scenes, here) for h in half_widths]
     seed = " / ".join(f"{np.sqrt(v):.1f} [{np.sqrt(lo):.1f}, {np.sqrt(hi):.1f}]"
                       for v, (lo, hi) in zip(comp.seed, comp.seed_intervals))  # fmt: skip
     return [a.claim.text, "paired" if comp.paired else "independent", seed, f"{np.sqrt(comp.scene):.1f}",

@@ -1,5 +1,5 @@
 """The conditioning-fidelity report: requested versus achieved value of each reward (a calibration figure and
-a slope / R² table), from `flowr2a.evaluation.conditioning` records, with 95 % bootstrap CIs over scenes.
+a slope / R² table), from `flowr2a.evaluation.conditioning` records, with 95 % CIs over scenes.
 
 The slope is that of the achieved-versus-requested line through the mean over scenes and proposals at
 each requested value: 1 is perfect calibration (the units are the condition's), 0 a decoder that ignores

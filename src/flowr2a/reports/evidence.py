@@ -55,7 +55,8 @@ def evidence_record(record: dict) -> bytes:
     training = data.get("training") or {}
     if training and "parameters" not in training and (count := model_parameters(record)) is not None:
         training["parameters"] = count
-    return json.dumps(portable_values(data), indent=1).encode()
+    anchors = (data["cwd"],) if data.get("cwd") else ()  # where the run's relative paths resolved
+    return json.dumps(portable_values(data, anchors), indent=1).encode()
 
 
 def _copy_run(record: dict, folder: Path) -> bool:

@@ -22,7 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from flowr2a.reports.statistics import Interval, Part, interval_of
-from flowr2a.reports.variance_components import two_way, welch_satterthwaite
+from flowr2a.reports.variance_components import scene_difference_variance, two_way, welch_satterthwaite
 
 SCENE_LADDER = (200, 500, 1000, 2000, 5000, 10000)  # test-split sizes a plan may choose (scenes)
 MAX_SEEDS = 2000  # per side: a plan that needs more says so
@@ -50,22 +50,22 @@ class Components:
         return self.expected_interval(seeds, scenes).half_width
 
 
-def components_of(a: np.ndarray, b: np.ndarray, paired: bool) -> Components:
-    """The components of `a - b` (two (seeds, scenes) matrices over the same scenes) for its design."""
+def components_of(a: np.ndarray, b: np.ndarray, paired: bool) -> Components | None:
+    """The components of `a - b` (two (seeds, scenes) matrices over the same scenes) for its design; None
+    where a side has one seed (it has no seed term to plan from)."""
     if paired:
         anova = two_way(np.asarray(a) - np.asarray(b))
+        if anova.seeds < 2:
+            return None
         return Components(True, (anova.seed_variance,), (anova.residual_variance,), anova.scene_variance,
                           (anova.seed_variance_interval(),))  # fmt: skip
     sides = [two_way(side) for side in (a, b)]
-    per_scene = np.asarray(a).mean(axis=0) - np.asarray(b).mean(axis=0)  # (S,)
-    scene = float(np.var(per_scene, ddof=1)) - sum(s.residual_variance / s.seeds for s in sides)
+    if any(side.seeds < 2 for side in sides):
+        return None
     return Components(
-        False,
-        tuple(s.seed_variance for s in sides),
-        tuple(s.residual_variance for s in sides),
-        max(0.0, scene),
-        tuple(s.seed_variance_interval() for s in sides),
-    )
+        False, tuple(s.seed_variance for s in sides), tuple(s.residual_variance for s in sides),
+        max(0.0, scene_difference_variance(a, b)), tuple(s.seed_variance_interval() for s in sides),
+    )  # fmt: skip
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,6 @@ class Prices:
 
     training_seconds: float  # training every model a seed needs (1 model where both sides share it)
     evaluation_seconds_per_scene: float  # evaluating both sides of one seed, per test scene
-    checkpoints_here: bool  # the existing seeds' models can be re-evaluated on more scenes without retraining
 
 
 @dataclass(frozen=True)
@@ -91,15 +90,19 @@ class Plan:
         return self.training_seconds + self.evaluation_seconds
 
 
-def plan(components: Components, target: float, prices: Prices, have_seeds: int, have_scenes: int) -> Plan:
+def plan(
+    components: Components, target: float, prices: Prices, have_seeds: int, have_scenes: int,
+    checkpoints_here: bool = False,
+) -> Plan:  # fmt: skip
     """The cheapest seeds x scenes whose expected half-width is at most `target`, over SCENE_LADDER (and the
-    split in use), the runs already made counted as made."""
+    split in use), the runs already made counted as made; a new split size re-evaluates the existing seeds,
+    retraining their models unless `checkpoints_here`."""
     best = None
     for scenes in sorted({have_scenes, *SCENE_LADDER}):
         seeds = _fewest_seeds(components, target, scenes, max(2, have_seeds))
         if seeds is None:
             continue
-        retrain = 0 if scenes == have_scenes or prices.checkpoints_here else have_seeds
+        retrain = 0 if scenes == have_scenes or checkpoints_here else have_seeds
         training = prices.training_seconds * (max(0, seeds - have_seeds) + retrain)
         new_evaluations = seeds if scenes != have_scenes else max(0, seeds - have_seeds)
         evaluation = prices.evaluation_seconds_per_scene * scenes * new_evaluations

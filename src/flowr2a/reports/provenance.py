@@ -10,8 +10,9 @@ from dataclasses import dataclass
 DIRTY_MARK = "†"  # some run came from a working tree with uncommitted changes
 MIXED_MARK = "‡"  # the runs come from more than one revision
 LEGEND = (
-    f"{DIRTY_MARK}: some of the runs ran from a working tree with uncommitted changes; {MIXED_MARK}: the runs "
-    "come from more than one git revision (`evidence/README.md` lists each run's)."
+    f"{DIRTY_MARK}: some of the runs (or the trainings whose models they reused) ran from a working tree with "
+    f"uncommitted changes; {MIXED_MARK}: they come from more than one git revision (`evidence/README.md` lists "
+    "each run's)."
 )
 
 
@@ -36,9 +37,10 @@ class Provenance:
 
 
 def git_of(record: dict) -> tuple[str, bool]:
-    """(short revision, dirty) of a run record."""
+    """(short revision, dirty) of a run record; one without a git record counts as dirty (nothing says
+    which code ran), as `RunStore.chosen_runs` ranks it."""
     git = record.get("git") or {}
-    return str(git.get("revision") or "unknown")[:8], bool(git.get("dirty"))
+    return str(git.get("revision") or "unknown")[:8], bool(git.get("dirty", True))
 
 
 def provenance_of(records: Iterable[dict]) -> Provenance:

@@ -29,6 +29,7 @@ class Cell:
     # (`scene_metrics.npz`), else None: what the 95 % CI is computed from.
     scenes: np.ndarray | None = None
     runs: tuple[dict, ...] = field(default=(), compare=False)  # the record of each value
+    trainings: tuple[dict, ...] = field(default=(), compare=False)  # the runs that trained reused models
 
     @property
     def seeds(self) -> tuple[int, ...]:
@@ -36,7 +37,8 @@ class Cell:
 
     @property
     def provenance(self) -> Provenance:
-        return provenance_of(self.runs)
+        """Of the cell's runs and of the trainings their models came from."""
+        return provenance_of(distinct(self.runs + self.trainings))
 
     @property
     def missing(self) -> bool:
@@ -63,6 +65,11 @@ class Cell:
     def band(self) -> tuple[float, float]:
         """What a curve shades or an error bar spans: the 95 % CI, or mean +- std without per-scene data."""
         return self.ci or (self.mean - self.std, self.mean + self.std)
+
+
+def distinct(records) -> tuple[dict, ...]:
+    """Records without repeats (by run id), in first-seen order."""
+    return tuple({r["run_id"]: r for r in records}.values())
 
 
 def metric_value(record: dict, metric: str) -> float | None:
@@ -174,7 +181,8 @@ class GridResults:
         if found and all(v is not None for v in per_scene) and len({len(v) for v in per_scene}) == 1:
             scenes = scale * np.stack(per_scene)  # (seeds, scenes)
         runs = tuple(record for record, _ in found)
-        return Cell(tuple(scale * value for _, value in found), len(points), scenes, runs)
+        trainings = tuple(t for r in runs if (t := trained_by(r, self.runs)) is not None and t is not r)
+        return Cell(tuple(scale * value for _, value in found), len(points), scenes, runs, trainings)
 
     def value(self, record: dict, metric: str) -> float | None:
         return (

@@ -18,7 +18,8 @@ also looks like fewer seeds' worth of variance and earns a smaller quantile; the
 simulated coverage within 0.94-0.97 at 3, 5 and 10 seeds, in the measured, seed-dominated and
 scene-dominated settings (tests/test_statistics.py). The interval covers the configuration's population
 mean over seeds and test scenes (another training, another test split of the same size); with one seed it
-covers the test scenes only (that one model's mean), and says so (`seeds_vary`).
+covers the test scenes only (that one model's mean), and says so (`seeds_vary`). Coverage is checked for 3
+or more seeds a side; with 2 the seed part has 1 degree of freedom and no check vouches for it.
 
 **A comparison** a - b of two cells on the same test scenes is computed two ways:
 
@@ -34,8 +35,9 @@ A claim's verdict uses the paired interval where the seed lists agree (it needs 
 correlation) and the independent one otherwise; both are printed. No interval here depends on a random
 seed of the analysis: they are closed-form.
 
-`probability_of_improvement` is P(a > b) + P(a = b) / 2 for a random test scene and a random model of each
-side (rliable's, the scenes as its tasks), with the share of ties beside it: on zero-inflated scores many
+`probability_of_improvement` is P(a > b) + P(a = b) / 2 on a random test scene: for seed-paired sides, each
+seed against its own pair (does the change help this model?); otherwise a random model of each side
+(rliable's, the scenes as its tasks). The share of ties stands beside it: on zero-inflated scores many
 cells tie, so it is not an effect size; the mean difference is.
 """
 
@@ -47,7 +49,13 @@ import numpy as np
 from scipy import stats
 from statsmodels.stats.multitest import multipletests
 
-from flowr2a.reports.variance_components import residuals, scalar_or_array, two_way, welch_satterthwaite
+from flowr2a.reports.variance_components import (
+    residuals,
+    scalar_or_array,
+    scene_difference_variance,
+    two_way,
+    welch_satterthwaite,
+)
 
 CONFIDENCE = 0.95
 
@@ -59,7 +67,9 @@ class Interval:
     mean: float
     standard_error: float
     df: float
-    seeds_vary: bool  # False: a side has one seed; the interval covers the test scenes only
+    # False: one seed (a side of one seed): the interval holds that model fixed, covering its test scenes
+    # only (for a difference: that one model against the other side's population of models)
+    seeds_vary: bool
 
     @property
     def half_width(self) -> float:
@@ -84,8 +94,10 @@ class Interval:
     def _t(self, null: float):
         gap = np.asarray(self.mean - null, dtype=np.float64)
         se = np.asarray(self.standard_error, dtype=np.float64)
-        with np.errstate(divide="ignore", invalid="ignore"):  # a zero SE: the gap decides alone
-            return np.where(se > 0, gap / np.where(se > 0, se, 1.0), np.sign(gap) * np.inf)
+        # A zero SE: the gap decides alone (no gap at all: a t of 0, neither side favoured).
+        exact = np.where(gap > 0, np.inf, np.where(gap < 0, -np.inf, 0.0))
+        with np.errstate(divide="ignore", invalid="ignore"):
+            return np.where(se > 0, gap / np.where(se > 0, se, 1.0), exact)
 
 
 @dataclass(frozen=True)
@@ -130,14 +142,11 @@ def paired_interval(a: np.ndarray, b: np.ndarray) -> Interval:
 def independent_interval(a: np.ndarray, b: np.ndarray) -> Interval:
     """a - b of two independent sets of models on the same scenes (module docstring)."""
     a, b = _same_scenes(a, b)
-    sides = [two_way(side) for side in (a, b)]
     scenes = a.shape[-1]
-    per_scene = a.mean(axis=-2) - b.mean(axis=-2)  # (..., S)
-    seeded = [side for side in sides if side.seeds > 1]  # a side of one seed has no seed term to estimate
+    seeded = [side for side in map(two_way, (a, b)) if side.seeds > 1]  # one seed: no seed term to estimate
     seed_terms = [(side.ms_seed / (side.seeds * scenes), side.seeds - 1) for side in seeded]
-    residual_share = sum(side.ms_residual / side.seeds for side in seeded)
     seed = Part(sum(v for v, _ in seed_terms), welch_satterthwaite(seed_terms) if seed_terms else 1.0)
-    scene = Part((np.var(per_scene, axis=-1, ddof=1) - residual_share) / scenes, scenes - 1)
+    scene = Part(scene_difference_variance(a, b) / scenes, scenes - 1)
     return interval_of(a.mean(axis=(-2, -1)) - b.mean(axis=(-2, -1)), seed, scene, len(seeded) == 2)
 
 

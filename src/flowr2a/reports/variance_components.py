@@ -71,6 +71,10 @@ def two_way(matrix: np.ndarray) -> TwoWay:
     y = np.asarray(matrix, dtype=np.float64)
     if y.ndim < 2 or y.shape[-2] < 1 or y.shape[-1] < 2:
         raise ValueError(f"need a (seeds, scenes) matrix with at least 2 scenes; got shape {y.shape}")
+    if not np.isfinite(y).all():
+        raise ValueError(
+            f"a (seeds, scenes) matrix holds {np.size(y) - np.isfinite(y).sum()} non-finite values"
+        )
     n, s = y.shape[-2:]
     grand = y.mean(axis=(-2, -1))  # (...)
     seed_means, scene_means = y.mean(axis=-1), y.mean(axis=-2)  # (..., n), (..., S)
@@ -95,6 +99,16 @@ def two_way(matrix: np.ndarray) -> TwoWay:
         scalar_or_array(ms_scene),
         scalar_or_array(ms_residual),
     )
+
+
+def scene_difference_variance(a: np.ndarray, b: np.ndarray) -> float | np.ndarray:
+    """The scene component of a - b for two independent sets of models on the same scenes: the variance
+    over scenes of the per-scene differences of the seed means, less each side's residual share
+    MS_res / n (E[var_j(a.j - b.j)] = s^2_scene(a - b) + s^2_res,a / n_a + s^2_res,b / n_b); a side of one
+    seed keeps its residual in (it cannot be told apart from its scene term). May come out below 0."""
+    per_scene = np.asarray(a).mean(axis=-2) - np.asarray(b).mean(axis=-2)  # (..., S)
+    shares = [side.ms_residual / side.seeds for side in map(two_way, (a, b)) if side.seeds > 1]
+    return scalar_or_array(np.var(per_scene, axis=-1, ddof=1) - sum(shares))
 
 
 def residuals(matrix: np.ndarray) -> np.ndarray:

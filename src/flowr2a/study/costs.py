@@ -79,10 +79,19 @@ class CostModel:
         return _lookup(self.training, training_key(cfg), GUESS_TRAINING_SECONDS)
 
     def evaluation_seconds(self, cfg) -> tuple[float, str]:
+        """Like runs of the same key; else like runs that differ only in the split's size, scaled by the
+        scenes (an evaluation's time grows with its scenes);
+        else as `_lookup` falls back."""
+        key = evaluation_key(cfg)
+        if key not in self.evaluation and key[-1]:
+            per_scene = [s / k[-1] for k, values in self.evaluation.items() if k[:-1] == key[:-1] and k[-1]
+                         for s in values]  # fmt: skip
+            if per_scene:
+                return statistics.median(per_scene) * key[-1], "recorded (per scene)"
         n = int(_get(cfg, "sampling.num_proposals", 1))
         buckets = sorted(GUESS_EVALUATION_SECONDS.items())
         guess = next((s for limit, s in buckets if n <= limit), buckets[-1][1])
-        return _lookup(self.evaluation, evaluation_key(cfg), guess)
+        return _lookup(self.evaluation, key, guess)
 
 
 def _lookup(table: dict[tuple, list[float]], key: tuple, guess: float) -> tuple[float, str]:

@@ -63,6 +63,7 @@ class RunRecord:
             **fingerprints,  # training_fingerprint, run_fingerprint
             "overrides": list(overrides),
             "command": sys.argv,
+            "cwd": os.getcwd(),  # where the command's relative paths resolve (committed evidence strips it)
             "host": socket.gethostname(),
             "pid": os.getpid(),
             "git": git_state(REPO),

@@ -64,6 +64,7 @@ class RunStore:
             for record in map(read_record, paths):
                 records.setdefault(record["run_id"], record)
         self.records = sorted(records.values(), key=lambda r: r["started"])
+        self._chosen: dict[str, dict] | None = None  # `chosen_runs`, made on first use
 
     def mark_dead(self) -> list[str]:
         """Record every `running` run whose process is gone (`is_dead`) as `failed` with the reason, so it
@@ -79,6 +80,7 @@ class RunStore:
                 )
                 record.update(status="failed", error=error)
                 marked.append(record["run_id"])
+        self._chosen = None  # statuses changed: choose again on the next lookup
         return marked
 
     def frame(self) -> pd.DataFrame:
@@ -97,12 +99,13 @@ class RunStore:
     def chosen_runs(self) -> dict[str, dict]:
         """One finished run per run fingerprint, where several ran the same experiment: the one with
         per-scene metrics first, then one from a clean working tree, then the latest started."""
-        chosen: dict[str, dict] = {}
-        for record in (r for r in self.records if r["status"] == "done"):
-            best = chosen.get(record["run_fingerprint"])
-            if best is None or run_preference(record) >= run_preference(best):
-                chosen[record["run_fingerprint"]] = record
-        return chosen
+        if self._chosen is None:
+            self._chosen = {}
+            for record in (r for r in self.records if r["status"] == "done"):
+                best = self._chosen.get(record["run_fingerprint"])
+                if best is None or run_preference(record) >= run_preference(best):
+                    self._chosen[record["run_fingerprint"]] = record
+        return self._chosen
 
     def done_run(self, run_fingerprint: str) -> dict | None:
         """The finished run of exactly this experiment (`chosen_runs`' rule)."""
