@@ -22,14 +22,14 @@ claim answered here, so that the chance of any false reproduced-or-contradicted 
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
 
 from flowr2a.reports.power import MAX_SEEDS, SCENE_LADDER, Components, Plan, Prices, components_of, plan
 from flowr2a.reports.provenance import Provenance, provenance_of
-from flowr2a.reports.results import Cell, GridResults, cost_value, distinct, trained_by
+from flowr2a.reports.results import Cell, GridResults, cost_value, distinct
 from flowr2a.reports.statistics import CONFIDENCE, Difference, Interval, difference, holm
 from flowr2a.reports.tables import ONE_SEED
 
@@ -125,9 +125,8 @@ class Answer:
     provenance: Provenance | None = None
     components: Components | None = None  # of the design the verdict uses (the power plan's input)
     prices: Prices | None = None
-    trainings: tuple[
-        dict, ...
-    ] = ()  # the runs that trained both sides' models (whose checkpoints a plan reuses)
+    # the runs that trained both sides' models (whose checkpoints a plan reuses)
+    trainings: tuple[dict, ...] = ()
 
 
 def claim_grids() -> tuple[str, ...]:
@@ -151,9 +150,8 @@ def answer(claim: Claim, results_of) -> Answer:
     paired = cells[0].seeds == cells[1].seeds and len(cells[0].seeds) > 1
     found = difference(a, b, seeds_paired=paired)
     same = _same_models(cells)
-    runs = distinct(cells[0].runs + cells[1].runs + cells[0].trainings + cells[1].trainings)
-    trainings = distinct(tuple(t for c, (results, _) in zip(cells, sides) for r in c.runs
-                               if (t := trained_by(r, results.runs)) is not None))  # fmt: skip
+    trainings = distinct(cells[0].trainings + cells[1].trainings)
+    runs = distinct(cells[0].runs + cells[1].runs + trainings)
     return Answer(
         claim, verdict(claim, found.interval), *means, found, seeds, a.shape[1], same,
         p_value(claim, found.interval), provenance=provenance_of(runs), components=components_of(a, b, paired),
@@ -197,15 +195,9 @@ def with_holm(answers: list[Answer]) -> list[Answer]:
     adjusted = dict(zip(tested, holm([answers[i].p_value for i in tested])))
     return [
         a if i not in adjusted else
-        _replace(a, holm=a.verdict if adjusted[i] < ALPHA else "inconclusive", holm_p_value=adjusted[i])
+        replace(a, holm=a.verdict if adjusted[i] < ALPHA else "inconclusive", holm_p_value=adjusted[i])
         for i, a in enumerate(answers)
     ]  # fmt: skip
-
-
-def _replace(answer_: Answer, **fields) -> Answer:
-    from dataclasses import replace
-
-    return replace(answer_, **fields)
 
 
 def _setting(results: GridResults, side: Side) -> tuple:
@@ -371,10 +363,9 @@ def power_lines(answers: list[Answer], half_widths=HALF_WIDTHS, local_checkpoint
         "in task seconds from the recorded runs: the new trainings, and the evaluations of every seed on a "
         "new split size, the existing seeds' models trained again (as on a fresh clone, which has no "
         "checkpoint; `study.py paper --plan` re-evaluates the ones whose checkpoints it finds). Labeling a "
-        "new test split is not counted. The plan takes the components as measured; σ_seed comes from the pilot's seeds alone "
-        "(2 degrees of freedom with 3 seeds), and the seeds a plan needs scale with σ_seed², so its CI shows "
-        "how far the plan may be off. `python study.py paper --plan` prints the same plan from the runs it "
-        "finds.",
+        "new test split is not counted. The plan takes the components as measured; σ_seed comes from the "
+        "pilot's seeds alone (2 degrees of freedom with 3 seeds), and the seeds a plan needs scale with "
+        "σ_seed², so its CI shows how far the plan may be off.",
         "",
         "| claim | design | σ_seed [95 % CI] | σ_scene | σ_res | now: seeds x scenes, ±half-width | "
         + " | ".join(f"±{h:g}: seeds x scenes, cost" for h in half_widths)

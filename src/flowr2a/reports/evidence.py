@@ -20,10 +20,9 @@ from pathlib import Path
 
 from flowr2a.file_io import write_atomically
 from flowr2a.portable_paths import portable_values
-from flowr2a.reports.provenance import git_of
 from flowr2a.reports.results import GridResults, model_parameters, trained_by
 from flowr2a.tracking.run_record import RECORD_NAME, SCENE_METRICS
-from flowr2a.tracking.run_store import RunStore
+from flowr2a.tracking.run_store import RunStore, git_of
 
 EVIDENCE_DIR = "evidence"
 INDEX = "README.md"

@@ -36,9 +36,8 @@ class Components:
     seed: tuple[float, ...]  # s_seed^2: of the per-seed differences (paired) or of each side
     residual: tuple[float, ...]  # s_res^2, likewise
     scene: float  # s_scene^2 of the differences (paired) or of the per-scene differences
-    seed_intervals: tuple[
-        tuple[float, float], ...
-    ] = ()  # 95 % CI of each s_seed^2 (`seed_variance_interval`)
+    # 95 % CI of each s_seed^2 (`TwoWay.seed_variance_interval`)
+    seed_intervals: tuple[tuple[float, float], ...] = ()
 
     def expected_interval(self, seeds: int, scenes: int) -> Interval:
         """The interval n seeds per side and S scenes would give with every mean square at its expectation."""

@@ -7,6 +7,8 @@ from __future__ import annotations
 from collections.abc import Iterable
 from dataclasses import dataclass
 
+from flowr2a.tracking.run_store import git_of
+
 DIRTY_MARK = "†"  # some run came from a working tree with uncommitted changes
 MIXED_MARK = "‡"  # the runs come from more than one revision
 LEGEND = (
@@ -34,13 +36,6 @@ class Provenance:
     def __add__(self, other: Provenance) -> Provenance:
         revisions = tuple(dict.fromkeys(self.revisions + other.revisions))
         return Provenance(self.runs + other.runs, revisions, self.dirty + other.dirty)
-
-
-def git_of(record: dict) -> tuple[str, bool]:
-    """(short revision, dirty) of a run record; one without a git record counts as dirty (nothing says
-    which code ran), as `RunStore.chosen_runs` ranks it."""
-    git = record.get("git") or {}
-    return str(git.get("revision") or "unknown")[:8], bool(git.get("dirty", True))
 
 
 def provenance_of(records: Iterable[dict]) -> Provenance:

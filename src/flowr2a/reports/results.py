@@ -29,7 +29,7 @@ class Cell:
     # (`scene_metrics.npz`), else None: what the 95 % CI is computed from.
     scenes: np.ndarray | None = None
     runs: tuple[dict, ...] = field(default=(), compare=False)  # the record of each value
-    trainings: tuple[dict, ...] = field(default=(), compare=False)  # the runs that trained reused models
+    trainings: tuple[dict, ...] = field(default=(), compare=False)  # the runs that trained its models
 
     @property
     def seeds(self) -> tuple[int, ...]:
@@ -181,7 +181,7 @@ class GridResults:
         if found and all(v is not None for v in per_scene) and len({len(v) for v in per_scene}) == 1:
             scenes = scale * np.stack(per_scene)  # (seeds, scenes)
         runs = tuple(record for record, _ in found)
-        trainings = tuple(t for r in runs if (t := trained_by(r, self.runs)) is not None and t is not r)
+        trainings = distinct(tuple(t for r in runs if (t := trained_by(r, self.runs)) is not None))
         return Cell(tuple(scale * value for _, value in found), len(points), scenes, runs, trainings)
 
     def value(self, record: dict, metric: str) -> float | None:

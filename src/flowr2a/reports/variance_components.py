@@ -60,10 +60,9 @@ class TwoWay:
         n - 1 degrees of freedom, less MS_res (taken as known: it has (n - 1)(S - 1)). With 3 seeds E[MS_seed]'s
         interval spans a factor of about 150."""
         df, tail = self.seeds - 1, (1 - confidence) / 2
-        low, high = (df * self.ms_seed / stats.chi2.ppf(q, df) for q in (1 - tail, tail))
-        return max(0.0, (low - self.ms_residual) / self.scenes), max(
-            0.0, (high - self.ms_residual) / self.scenes
-        )
+        bounds = (df * self.ms_seed / stats.chi2.ppf(q, df) for q in (1 - tail, tail))  # of E[MS_seed]
+        low, high = (max(0.0, (bound - self.ms_residual) / self.scenes) for bound in bounds)
+        return low, high
 
 
 def two_way(matrix: np.ndarray) -> TwoWay:

@@ -46,8 +46,9 @@ def label_once(plan: StudyPlan, workers: int) -> None:
     for task in plan.tasks:
         for cfg in task.configs:
             job, data, _, _ = build_data(cfg)
-            missing = [s for s in SPLITS if store_fingerprint(job, data.vocab_cfg, s) not in seen]
-            seen.update(store_fingerprint(job, data.vocab_cfg, s) for s in missing)
+            keys = {split: store_fingerprint(job, data.vocab_cfg, split) for split in SPLITS}
+            missing = [split for split, key in keys.items() if key not in seen]
+            seen.update(keys.values())
             if missing:
                 ensure_labeled(job, data.vocab_cfg, missing, workers)
 

@@ -43,13 +43,19 @@ def read_record(path: Path) -> dict:
     return data
 
 
+def git_of(record: dict) -> tuple[str, bool]:
+    """(short revision, dirty) of a run record; one without a git record counts as dirty (nothing says
+    which code ran)."""
+    git = record.get("git") or {}
+    return str(git.get("revision") or "unknown")[:8], bool(git.get("dirty", True))
+
+
 def run_preference(record: dict) -> tuple[bool, bool, str]:
     """How a finished run ranks among runs of one fingerprint (higher first): it stored per-scene metrics,
     it ran from a clean working tree, it started later."""
     scenes = record.get("scene_metrics")
     has_scenes = bool(scenes) and (Path(record["dir"]) / scenes).is_file()
-    clean = not (record.get("git") or {}).get("dirty", True)
-    return has_scenes, clean, record["started"]
+    return has_scenes, not git_of(record)[1], record["started"]
 
 
 class RunStore:
